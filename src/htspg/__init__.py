@@ -1,0 +1,11 @@
+"""htspg: heavy-tailed stochastic policy gradients for sparse-reward continuous control.
+
+Importing the package registers its Gymnasium environments (``htspg/Mario1D-v0``,
+``htspg/PathologicalMountainCar-v0``, ``htspg/SparsePendulum-v0``).
+"""
+
+from htspg.envs import register_envs
+
+register_envs()
+
+__version__ = "0.1.0"

@@ -1,0 +1,91 @@
+"""Pathological Mountain Car (SPEC §1): a spurious goal worth 10 near the start, 500 far away."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition
+
+NEAR_GOAL_HEIGHT = 5.481
+FAR_GOAL_HEIGHT = 124.0
+GOAL_TOLERANCE = 0.001
+
+
+def height(s: Array) -> Array:
+    """The hill profile f(s) = -s³ + 4s² - 4."""
+    return -(s**3) + 4.0 * s**2 - 4.0
+
+
+class PathologicalMountainCar(BatchedTask):
+    """s ∈ [-4, 3.709]; the action is a velocity: s' = clip(s + 0.1 a, -4, 3.709).
+
+    Goals are tested on the height of the next state, as in the reference code: 10 (and done)
+    when |f(s') - 5.481| < 0.001, else 500 (and done) when |f(s') - 124| < 0.001. Every step
+    also pays ``-action_cost · a²`` on the clipped action.
+    """
+
+    name = "pmc"
+    env_id = "htspg/PathologicalMountainCar-v0"
+    state_dim = 1
+    observation_low = (-4.0,)
+    observation_high = (3.709,)
+    max_episode_steps = 500
+    event_reduce = {"far_goal": "any", "near_goal": "any"}
+    success_event = "far_goal"
+
+    def __init__(
+        self, start: float = 1.5, action_bound: float = 20.0, action_cost: float = 0.001
+    ) -> None:
+        if not -4.0 <= start <= 3.709:
+            raise ValueError(f"PMC start {start} must lie in [-4, 3.709]")
+        if action_bound <= 0:
+            raise ValueError(f"PMC action_bound {action_bound} must be > 0")
+        if action_cost < 0:
+            raise ValueError(f"PMC action_cost {action_cost} must be >= 0")
+        self.start = float(start)
+        self.action_bound = float(action_bound)
+        self.action_cost = float(action_cost)
+
+    @property
+    def action_low(self) -> tuple[float, ...]:  # type: ignore[override]
+        """Lower action bound, ``-action_bound``."""
+        return (-self.action_bound,)
+
+    @property
+    def action_high(self) -> tuple[float, ...]:  # type: ignore[override]
+        """Upper action bound, ``action_bound``."""
+        return (self.action_bound,)
+
+    def initial_state(self, rng: np.random.Generator, n: int) -> Array:
+        """Every episode starts at ``start``."""
+        return np.full((n, 1), self.start)
+
+    def step(self, state: Array, action: Array) -> Transition:
+        """Move at the clipped velocity; pay the goal reached, minus the energy cost."""
+        a = self.clip_action(action)
+        next_state = np.clip(state + 0.1 * a, -4.0, 3.709)
+        f = height(next_state[:, 0])
+        near = np.abs(f - NEAR_GOAL_HEIGHT) < GOAL_TOLERANCE
+        far = ~near & (np.abs(f - FAR_GOAL_HEIGHT) < GOAL_TOLERANCE)
+        reward = 10.0 * near + 500.0 * far - self.action_cost * a[:, 0] ** 2
+        events = {"far_goal": far.astype(np.float64), "near_goal": near.astype(np.float64)}
+        return Transition(next_state, reward, near | far, events)
+
+    def config(self) -> dict[str, Any]:
+        """The task's parameters."""
+        return {
+            "start": self.start,
+            "action_bound": self.action_bound,
+            "action_cost": self.action_cost,
+        }
+
+
+class PathologicalMountainCarEnv(BatchedTaskEnv):
+    """Gymnasium face of :class:`PathologicalMountainCar`."""
+
+    def __init__(
+        self, start: float = 1.5, action_bound: float = 20.0, action_cost: float = 0.001
+    ) -> None:
+        super().__init__(PathologicalMountainCar(start, action_bound, action_cost))
