@@ -62,7 +62,9 @@ class BatchedTask(ABC):
 
     def clip_action(self, action: Array) -> Array:
         """Clip actions to the action bounds (the only place a sampled action is clipped)."""
-        return np.clip(action, self.action_low, self.action_high)
+        # np.minimum/np.maximum: the same result as np.clip, without its per-call overhead,
+        # which shows in the rollout's step loop.
+        return np.minimum(np.maximum(action, self.action_low), self.action_high)
 
     @abstractmethod
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:

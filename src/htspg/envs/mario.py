@@ -36,7 +36,7 @@ class Mario1D(BatchedTask):
         """Move by the clipped action; the coin pays 1 when the move would cross 0."""
         moved = state + self.clip_action(action)
         reward = (moved[:, 0] < 0.0).astype(np.float64)
-        next_state = np.clip(moved, 0.0, 1.0)
+        next_state = np.minimum(np.maximum(moved, 0.0), 1.0)
         # The reference code ends the episode whenever the agent stands on the coin's cell.
         terminated = next_state[:, 0] == 0.0
         return Transition(next_state, reward, terminated, {"coin": reward})

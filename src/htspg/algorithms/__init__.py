@@ -1,0 +1,49 @@
+"""The algorithms, registered by CLI name."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from htspg.algorithms.base import Algorithm, IterationStats, Sampler, State
+from htspg.algorithms.htspg import HTSPG, htspg_direction
+from htspg.algorithms.momentum import Momentum, momentum_direction
+from htspg.algorithms.rpg import RPG, rpg_update
+from htspg.errors import choice_error
+
+ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
+    "htspg": HTSPG,
+    "rpg": RPG,
+    "momentum": Momentum,
+}
+
+#: the hyperparameters each algorithm takes from a training config
+HYPERPARAMETERS: dict[str, tuple[str, ...]] = {
+    "htspg": ("lr", "beta", "independent_batches"),
+    "rpg": ("lr",),
+    "momentum": ("lr", "beta"),
+}
+
+
+def make_algorithm(name: str, **hyper: Any) -> Algorithm:
+    """The algorithm ``name`` with the hyperparameters it takes, picked out of ``hyper``."""
+    if name not in ALGORITHMS:
+        raise choice_error("algorithm", name, list(ALGORITHMS))
+    return ALGORITHMS[name](**{k: hyper[k] for k in HYPERPARAMETERS[name] if k in hyper})
+
+
+__all__ = [
+    "ALGORITHMS",
+    "HTSPG",
+    "HYPERPARAMETERS",
+    "RPG",
+    "Algorithm",
+    "IterationStats",
+    "Momentum",
+    "Sampler",
+    "State",
+    "htspg_direction",
+    "make_algorithm",
+    "momentum_direction",
+    "rpg_update",
+]

@@ -1,0 +1,107 @@
+"""What every algorithm shares: the sampler it draws gradient estimates from, and its shape.
+
+An algorithm is a small update rule. Each iteration it asks the :class:`Sampler` for
+trajectories and gradient estimates, and returns its new state (a dict of arrays with a
+leading seed axis, so it can be checkpointed) and an :class:`IterationStats`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from htspg.envs.base import BatchedTask
+from htspg.errors import HtspgError
+from htspg.estimators import GradientEstimate, random_horizon_gradient
+from htspg.policies import Policy
+from htspg.rollout import Batch, RolloutNoise, draw_noise, rollout
+
+Array = NDArray[np.float64]
+State = dict[str, Array]
+
+
+@dataclass
+class Sampler:
+    """Draws trajectories for every seed from its own generator and estimates gradients.
+
+    Attributes:
+        task: the batched dynamics.
+        policy: the policy family, location and scale.
+        rngs: one training generator per seed.
+        batch_size: trajectories per seed and batch (B).
+        gamma: discount factor γ; horizons are ``Geom(1 - γ^½)``.
+    """
+
+    task: BatchedTask
+    policy: Policy
+    rngs: list[np.random.Generator]
+    batch_size: int
+    gamma: float
+
+    def draw(self) -> RolloutNoise:
+        """Fresh randomness ξ for one batch of random-horizon trajectories per seed."""
+        return draw_noise(
+            self.task, self.policy.family, self.rngs, self.batch_size, gamma=self.gamma
+        )
+
+    def sample(self, theta: Array, xi: RolloutNoise) -> Batch:
+        """The trajectories of ``xi`` played under ``theta``."""
+        return rollout(self.task, self.policy, theta, xi)
+
+    def estimate(self, theta: Array, xi: RolloutNoise) -> GradientEstimate:
+        """Play ``xi`` under ``theta`` and return the eq. 9 gradient of every seed."""
+        batch = self.sample(theta, xi)
+        grad = random_horizon_gradient(self.policy, theta, batch, self.gamma)
+        check_finite("gradient estimate", grad)
+        return GradientEstimate(grad, batch)
+
+
+def check_finite(what: str, values: Array) -> None:
+    """Raise a clear error naming the seeds whose ``values`` hold a NaN or an infinity."""
+    bad = ~np.isfinite(values).reshape(len(values), -1).all(axis=1)
+    if bad.any():
+        raise HtspgError(
+            f"{what} is not finite for seed index(es) {np.flatnonzero(bad).tolist()}; "
+            "lower the step size (--lr) or raise the scale (--sigma)"
+        )
+
+
+@dataclass(frozen=True)
+class IterationStats:
+    """What one iteration did, per seed.
+
+    Attributes:
+        env_steps: environment steps simulated this iteration (all batches).
+        trajectories: trajectories simulated this iteration (all batches).
+        batch: the on-policy batch at the current parameters, for training curves.
+        estimate_norm: ‖ĝ(θ_k)‖ of the fresh estimate.
+        direction_norm: ‖g_k‖ of the step actually taken.
+    """
+
+    env_steps: NDArray[np.int64]
+    trajectories: NDArray[np.int64]
+    batch: Batch
+    estimate_norm: Array
+    direction_norm: Array
+
+
+def norms(values: Array) -> Array:
+    """Euclidean norm of each seed's row."""
+    return np.linalg.norm(values.reshape(len(values), -1), axis=1)
+
+
+class Algorithm(ABC):
+    """An update rule over the shared sampler and estimator."""
+
+    name: str
+
+    @abstractmethod
+    def initial_state(self, theta0: Array) -> State:
+        """The state before the first iteration, from θ0 ``[S, d]``."""
+
+    @abstractmethod
+    def iterate(self, state: State, sampler: Sampler) -> tuple[State, IterationStats]:
+        """One iteration: sample, estimate, update. Returns the new state and its stats."""

@@ -1,0 +1,184 @@
+"""The configuration of a training run, its validation and its defaults.
+
+Defaults depend on the task, the algorithm and the policy family (SPEC §4: on the 1-D tasks
+the scale σ decides most, and gradients scale like 1/σ², so the step size does too). Values
+come from :data:`DEFAULTS` — the most specific entry wins — and whatever the user sets on top.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from htspg.algorithms import ALGORITHMS
+from htspg.distributions import family_names
+from htspg.envs import canonical_env_name
+from htspg.errors import HtspgError, choice_error
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that determines a training run.
+
+    Attributes:
+        env: task name (``mario``, ``pmc``, ``pendulum``) or Gymnasium id.
+        algo: algorithm (``htspg``, ``rpg``, ``momentum``).
+        policy: policy family (``gaussian``, ``cauchy``, ``laplace``, ``student-t``,
+            ``logistic``, ``gen-gaussian``, ``gumbel``).
+        seeds: the seeds; they step together, each with its own random streams.
+        iterations: parameter updates per seed.
+        batch_size: trajectories per batch (HT-SPG simulates two batches an iteration).
+        lr: step size η.
+        beta: momentum / tracking parameter β (HT-SPG, momentum).
+        gamma: discount factor γ ∈ (0, 1); horizons are Geom(1 - γ^½), mean γ^½/(1-γ^½).
+        sigma: the policy scale σ (initial value when learned).
+        learn_sigma: learn log σ with the other parameters.
+        location: ``linear`` (μ = θᵀ[s, 1]) or ``mlp``.
+        hidden: hidden layer sizes of the MLP location.
+        nu: degrees of freedom of the Student-t family.
+        shape: shape β of the generalized Gaussian family (β < 2: heavier than Gaussian).
+        independent_batches: HT-SPG draws the batch at θ_{k-1} independently (ablation).
+        eval_every: evaluate the policy every this many iterations (and after the last).
+        eval_episodes: fixed-length evaluation episodes per seed at each evaluation.
+        final_eval_episodes: evaluation episodes per seed for the final policy.
+        checkpoint_every: checkpoint every this many iterations; 0 means every 30 s of work.
+    """
+
+    env: str = "mario"
+    algo: str = "htspg"
+    policy: str = "cauchy"
+    seeds: tuple[int, ...] = (0,)
+    iterations: int = 300
+    batch_size: int = 16
+    lr: float = 1e-5
+    beta: float = 0.2
+    gamma: float = 0.99
+    sigma: float = 0.01
+    learn_sigma: bool = False
+    location: str = "linear"
+    hidden: tuple[int, ...] = (64, 64)
+    nu: float = 2.0
+    shape: float = 1.5
+    independent_batches: bool = False
+    eval_every: int = 10
+    eval_episodes: int = 20
+    final_eval_episodes: int = 100
+    checkpoint_every: int = 0
+
+    def validate(self) -> TrainConfig:
+        """Check every value; raise :class:`HtspgError` naming the first bad one."""
+        if self.algo not in ALGORITHMS:
+            raise choice_error("algorithm", self.algo, list(ALGORITHMS))
+        if self.policy not in family_names():
+            raise choice_error("policy family", self.policy, family_names())
+        if self.location not in ("linear", "mlp"):
+            raise choice_error("location", self.location, ["linear", "mlp"])
+        if not self.seeds:
+            raise HtspgError("seeds must name at least one seed")
+        if any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
+            raise HtspgError(f"seeds {list(self.seeds)} must be distinct non-negative integers")
+        for name in ("iterations", "batch_size", "eval_every", "eval_episodes", "final_eval_episodes"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise HtspgError(f"{name}={value} must be an integer >= 1")
+        if not (isinstance(self.checkpoint_every, int) and self.checkpoint_every >= 0):
+            raise HtspgError(f"checkpoint_every={self.checkpoint_every} must be an integer >= 0")
+        _positive("lr", self.lr)
+        _positive("sigma", self.sigma)
+        _positive("nu", self.nu)
+        _positive("shape", self.shape)
+        if not (0.0 < self.gamma < 1.0):
+            raise HtspgError(f"gamma={self.gamma} must lie in the open interval (0, 1)")
+        if not (0.0 < self.beta <= 1.0):
+            raise HtspgError(f"beta={self.beta} must lie in (0, 1]")
+        if any(h < 1 for h in self.hidden):
+            raise HtspgError(f"hidden={list(self.hidden)} must be positive layer sizes")
+        return self
+
+    def family_params(self) -> dict[str, float]:
+        """Shape parameters of the chosen family."""
+        return {"student-t": {"nu": self.nu}, "gen-gaussian": {"beta": self.shape}}.get(self.policy, {})
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        d = asdict(self)
+        d["seeds"], d["hidden"] = list(self.seeds), list(self.hidden)
+        return d
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What a checkpoint must match to be resumed: all but seeds, budget and bookkeeping."""
+        d = self.to_json()
+        for key in ("seeds", "iterations", "checkpoint_every"):
+            d.pop(key)
+        return d
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise HtspgError(f"{name}={value} must be a finite number > 0")
+
+
+#: Defaults by (env, algo, policy); ``None`` matches anything. Later, more specific entries win.
+#: The step sizes were tuned on seeds 100–104, never on the reported seeds 0–9
+#: (``benchmarks/tune_defaults.py`` reproduces the choice).
+DEFAULTS: list[tuple[tuple[str | None, str | None, str | None], dict[str, Any]]] = [
+    (("mario", None, None), {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}),
+    (("pmc", None, None), {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}),
+    (
+        ("pendulum", None, None),
+        {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"},
+    ),
+]
+
+
+def defaults_for(env: str, algo: str, policy: str) -> dict[str, Any]:
+    """The default values for this (env, algo, policy), before the user's own."""
+    merged: dict[str, Any] = {}
+    for (e, a, p), values in DEFAULTS:
+        if e in (None, env) and a in (None, algo) and p in (None, policy):
+            merged.update(values)
+    return merged
+
+
+def make_config(env: str, algo: str, policy: str, **overrides: Any) -> TrainConfig:
+    """A validated config: class defaults, then :data:`DEFAULTS`, then ``overrides``.
+
+    ``overrides`` whose value is ``None`` are ignored, so CLI flags left unset fall back.
+    """
+    env = canonical_env_name(env)
+    if algo not in ALGORITHMS:
+        raise choice_error("algorithm", algo, list(ALGORITHMS))
+    if policy not in family_names():
+        raise choice_error("policy family", policy, family_names())
+    known = {f.name for f in fields(TrainConfig)}
+    unknown = set(overrides) - known
+    if unknown:
+        raise HtspgError(f"unknown config keys {sorted(unknown)}; allowed: {sorted(known)}")
+    values = defaults_for(env, algo, policy)
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    for key in ("seeds", "hidden"):
+        if key in values:
+            values[key] = tuple(values[key])
+    return replace(TrainConfig(env=env, algo=algo, policy=policy), **values).validate()
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """Parse ``"0-9"``, ``"0,2,5"``, ``"3"`` or combinations like ``"0-4,10"``."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
+        if not m:
+            raise HtspgError(f"seeds {text!r} must look like 0-9, 0,2,5 or 3 (non-negative)")
+        lo, hi = int(m.group(1)), int(m.group(2) or m.group(1))
+        if hi < lo:
+            raise HtspgError(f"seed range {part!r} is empty")
+        seeds.extend(range(lo, hi + 1))
+    if len(set(seeds)) != len(seeds):
+        raise HtspgError(f"seeds {text!r} name a seed twice")
+    return tuple(seeds)
+
+
+__all__ = ["DEFAULTS", "TrainConfig", "defaults_for", "make_config", "parse_seeds"]

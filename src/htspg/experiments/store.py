@@ -1,0 +1,116 @@
+"""Run folders on disk: atomic writes, progress tables, checkpoints (SPEC §6).
+
+A run of one seed lives in ``OUT/<env>/<algo>-<policy>/seed_<k>/`` with ``config.json``,
+``progress.csv``, ``summary.json`` and ``checkpoint.npz``. Every file is written to a
+temporary file, fsynced and renamed over the old one, so a killed run never leaves a
+half-written file behind.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from htspg.errors import HtspgError
+
+CHECKPOINT_FORMAT = 1
+CHECKPOINT_NAME = "checkpoint.npz"
+
+
+def run_dir(out: Path, env: str, algo: str, policy: str, seed: int) -> Path:
+    """The folder of one seed's run."""
+    return Path(out) / env / f"{algo}-{policy}" / f"seed_{seed}"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that readers see the old file or the new one, never half."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """:func:`atomic_write_bytes` for UTF-8 text."""
+    atomic_write_bytes(path, text.encode())
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON, atomically."""
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    """Read a JSON file, with a clear error when it is corrupt."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise HtspgError(f"cannot read {path}: {exc}") from exc
+
+
+def write_progress(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> None:
+    """Write the progress table, one row an iteration, atomically."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({c: _cell(row.get(c)) for c in columns})
+    atomic_write_text(path, buf.getvalue())
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def read_progress(path: Path) -> list[dict[str, float | None]]:
+    """Read a progress table back; empty cells become ``None``."""
+    with open(path, newline="") as f:
+        return [
+            {k: (float(v) if v != "" else None) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
+
+
+def save_checkpoint(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Save arrays and JSON metadata into one ``.npz``, atomically."""
+    buf = io.BytesIO()
+    meta = {"format": CHECKPOINT_FORMAT, **meta}
+    np.savez(buf, __meta__=np.array(json.dumps(meta)), **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Load a checkpoint; a corrupt or foreign file gives an error naming it and the way out."""
+    hint = f"delete it or run again with --restart to start {Path(path).parent} over"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files if k != "__meta__"}
+            meta = json.loads(str(data["__meta__"]))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        raise HtspgError(f"checkpoint {path} is corrupt ({exc}); {hint}") from exc
+    if meta.get("format") != CHECKPOINT_FORMAT:
+        raise HtspgError(
+            f"checkpoint {path} has format {meta.get('format')!r}, this htspg reads "
+            f"{CHECKPOINT_FORMAT}; {hint}"
+        )
+    return arrays, meta

@@ -1,0 +1,188 @@
+"""Batched sampling of trajectories for all seeds at once (SPEC §3).
+
+All the randomness of a batch — initial states, horizons ``T ~ Geom(1 - γ^½)`` on {0, 1, …}
+and the standardized action noise — is drawn up front into a :class:`RolloutNoise`, one seed
+at a time from that seed's own generator. Playing the same noise under two parameters gives
+the coupled trajectory pair ξ_k(θ_k), ξ_k(θ_{k-1}) of HT-SPG (SPEC §4).
+
+The step loop advances only the trajectories still running (their horizon not reached, not
+terminated), so the work and the reported ``env_steps`` are the steps actually simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from htspg.distributions import Family
+from htspg.envs.base import BatchedTask
+from htspg.policies import Policy
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class RolloutNoise:
+    """The randomness ξ of a batch of ``num_seeds × batch_size`` trajectories.
+
+    Trajectory ``j = s·batch_size + b`` belongs to seed ``s``; its step ``t`` uses the
+    standardized action noise ``noise[offset[j] + t]``.
+    """
+
+    num_seeds: int
+    batch_size: int
+    initial_state: Array
+    horizon: IntArray
+    offset: IntArray
+    noise: Array
+
+
+def draw_horizons(rng: np.random.Generator, gamma: float, size: int) -> IntArray:
+    """``T ~ Geom(1 - γ^½)`` on {0, 1, …}, so that ``P(T ≥ t) = γ^{t/2}``."""
+    return rng.geometric(1.0 - np.sqrt(gamma), size).astype(np.int64) - 1
+
+
+def draw_noise(
+    task: BatchedTask,
+    family: Family,
+    rngs: list[np.random.Generator],
+    batch_size: int,
+    *,
+    gamma: float | None = None,
+    horizon: int | None = None,
+) -> RolloutNoise:
+    """Draw a batch's randomness from each seed's generator, in a fixed order per seed.
+
+    Exactly one of ``gamma`` (random horizons, eq. 9) and ``horizon`` (every trajectory runs
+    ``horizon`` steps: evaluation, fixed-horizon estimators) must be given. Seed ``s`` draws
+    only from ``rngs[s]``, so its trajectories do not depend on the other seeds.
+    """
+    if (gamma is None) == (horizon is None):
+        raise ValueError("give exactly one of gamma and horizon")
+    states, horizons, noises = [], [], []
+    for rng in rngs:
+        states.append(task.initial_state(rng, batch_size))
+        if gamma is not None:
+            t_max = draw_horizons(rng, gamma, batch_size)
+        else:
+            t_max = np.full(batch_size, horizon - 1, dtype=np.int64)
+        horizons.append(t_max)
+        noises.append(family.standard_noise(rng, (int(np.sum(t_max + 1)), task.act_dim)))
+    horizon_all = np.concatenate(horizons)
+    lengths = horizon_all + 1
+    offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    return RolloutNoise(
+        num_seeds=len(rngs),
+        batch_size=batch_size,
+        initial_state=np.concatenate(states),
+        horizon=horizon_all,
+        offset=offset,
+        noise=np.concatenate(noises),
+    )
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Trajectories of all seeds, their steps laid out trajectory by trajectory.
+
+    Per step (length ``env_steps``): ``obs``, the unclipped ``action``, ``reward``, the time
+    index ``t``, the ``trajectory`` index and its ``seed``. Per trajectory (length
+    ``num_seeds × batch_size``): ``length`` (steps simulated), ``episode_return``
+    (undiscounted), ``terminated`` and the task's episode ``events``.
+    """
+
+    num_seeds: int
+    batch_size: int
+    obs: Array
+    action: Array
+    reward: Array
+    t: IntArray
+    trajectory: IntArray
+    seed: IntArray
+    length: IntArray
+    episode_return: Array
+    terminated: NDArray[np.bool_]
+    events: dict[str, Array]
+
+    @property
+    def env_steps(self) -> int:
+        """Environment steps simulated for the whole batch."""
+        return len(self.reward)
+
+    def steps_per_seed(self) -> IntArray:
+        """Environment steps simulated for each seed."""
+        return self.length.reshape(self.num_seeds, self.batch_size).sum(1)
+
+    def per_seed(self, values: Array) -> Array:
+        """Mean over each seed's trajectories of a per-trajectory quantity."""
+        return values.reshape(self.num_seeds, self.batch_size).mean(1)
+
+    def reward_to_go(self, discount: float) -> Array:
+        """``Σ_{t' ≥ t} discount^{t'} r_{t'}`` within each trajectory, at every step.
+
+        With ``discount = γ^½`` this is the weight of ∇log π(a_t|s_t) in eq. 9.
+        """
+        weighted = discount ** self.t.astype(np.float64) * self.reward
+        suffix = np.cumsum(weighted[::-1])[::-1]
+        ends = np.cumsum(self.length)  # index one past each trajectory's last step
+        after = np.append(suffix, 0.0)[ends]
+        return suffix - np.repeat(after, self.length)
+
+
+def rollout(task: BatchedTask, policy: Policy, theta: Array, xi: RolloutNoise) -> Batch:
+    """Play the noise ``xi`` under parameters ``theta[S, d]``: every seed, every trajectory."""
+    n_traj = xi.num_seeds * xi.batch_size
+    actor = policy.numpy_actor(theta)
+    # Arrays of the running trajectories only; they shrink as trajectories end.
+    active = np.arange(n_traj)
+    state = xi.initial_state.copy()
+    offset, horizon, seed = xi.offset.copy(), xi.horizon.copy(), active // xi.batch_size
+    steps: list[tuple[IntArray, Array, Array, Array, NDArray[np.bool_], dict[str, Array]]] = []
+    t = 0
+    while active.size:
+        obs = task.observe(state)
+        action = actor(obs, seed, xi.noise[offset + t])
+        tr = task.step(state, action)
+        steps.append((active, obs, action, tr.reward, tr.terminated, tr.events))
+        keep = horizon > t
+        keep &= ~tr.terminated
+        if keep.all():
+            state = tr.next_state
+        else:
+            active, state = active[keep], tr.next_state[keep]
+            offset, horizon, seed = offset[keep], horizon[keep], seed[keep]
+        t += 1
+    return _collect(task, xi, steps)
+
+
+def _collect(task: BatchedTask, xi: RolloutNoise, steps: list) -> Batch:  # type: ignore[type-arg]
+    """Lay the recorded steps out trajectory by trajectory and reduce per-trajectory results."""
+    n_traj = xi.num_seeds * xi.batch_size
+    traj = np.concatenate([step[0] for step in steps])
+    reward = np.concatenate([step[3] for step in steps])
+    length = np.bincount(traj, minlength=n_traj).astype(np.int64)
+    events = {}
+    for name, reduce in task.event_reduce.items():
+        total = np.bincount(traj, np.concatenate([step[5][name] for step in steps]), n_traj)
+        events[name] = (total > 0).astype(np.float64) if reduce == "any" else total / length
+    terminated = np.bincount(traj, np.concatenate([step[4] for step in steps]), n_traj) > 0
+    t_index = np.concatenate([np.full(len(step[0]), k) for k, step in enumerate(steps)])
+    order = np.argsort(traj, kind="stable")  # trajectory-major, time order kept within each
+    traj = traj[order]
+    return Batch(
+        num_seeds=xi.num_seeds,
+        batch_size=xi.batch_size,
+        obs=np.concatenate([step[1] for step in steps])[order],
+        action=np.concatenate([step[2] for step in steps])[order],
+        reward=reward[order],
+        t=t_index[order],
+        trajectory=traj,
+        seed=traj // xi.batch_size,
+        length=length,
+        episode_return=np.bincount(traj, reward[order], n_traj),
+        terminated=terminated,
+        events=events,
+    )
