@@ -1,0 +1,241 @@
+"""The ``htspg`` command line: parses, calls :mod:`htspg.experiments`, prints.
+
+Progress and logs go to stderr; ``--json`` prints exactly one JSON object on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from htspg.errors import HtspgError
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be an integer >= 1")
+    return value
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _defaults_epilog() -> str:
+    from htspg.experiments.config import DEFAULTS, TrainConfig
+
+    base = TrainConfig()
+    lines = [
+        "defaults by task (a flag you set wins; the same for every algorithm and family):",
+    ]
+    for (env, algo, policy), values in DEFAULTS:
+        scope = " ".join(x for x in (env, algo, policy) if x)
+        lines.append(f"  {scope:<10} " + ", ".join(f"{k}={v}" for k, v in values.items()))
+    lines.append(
+        f"  all        gamma={base.gamma}, beta={base.beta}, eval_every={base.eval_every}, "
+        f"eval_episodes={base.eval_episodes}, final_eval_episodes={base.final_eval_episodes}"
+    )
+    lines.append(
+        "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
+    )
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    from htspg.algorithms import ALGORITHMS
+    from htspg.distributions import family_names
+    from htspg.envs import TASKS
+
+    parser = argparse.ArgumentParser(
+        prog="htspg",
+        description="Heavy-tailed policy gradients (HT-SPG) for sparse-reward continuous control.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    t = sub.add_parser(
+        "train",
+        help="train one configuration on several seeds",
+        description="Train one (env, algo, policy) on several seeds stepped together. Writes "
+        "OUT/<env>/<algo>-<policy>/seed_<k>/ with config.json, progress.csv, summary.json and "
+        "checkpoint.npz; an interrupted run resumes from its checkpoint.",
+        epilog=_defaults_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    t.add_argument("--env", default="mario", help=f"task: {', '.join(TASKS)} (default mario)")
+    t.add_argument("--algo", default="htspg", help=f"algorithm: {', '.join(ALGORITHMS)} (default htspg)")
+    t.add_argument("--policy", default="cauchy", help=f"family: {', '.join(family_names())} (default cauchy)")
+    t.add_argument("--seeds", default="0", help="seeds, e.g. 0-9 or 0,3,5 (default 0)")
+    t.add_argument("--iterations", type=_positive_int, help="parameter updates")
+    t.add_argument("--batch-size", type=_positive_int, help="trajectories per batch (B)")
+    t.add_argument("--lr", type=_float, help="step size η")
+    t.add_argument("--beta", type=_float, help="momentum / tracking parameter β")
+    t.add_argument("--gamma", type=_float, help="discount factor γ in (0, 1)")
+    t.add_argument("--sigma", type=_float, help="policy scale σ")
+    t.add_argument("--learn-sigma", action="store_true", default=None, help="learn log σ too")
+    t.add_argument("--location", choices=["linear", "mlp"], help="location function")
+    t.add_argument("--nu", type=_float, help="Student-t degrees of freedom (default 2)")
+    t.add_argument("--shape", type=_float, help="generalized-Gaussian shape β (default 1.5)")
+    t.add_argument(
+        "--independent-batches",
+        action="store_true",
+        default=None,
+        help="HT-SPG: draw the batch at θ_{k-1} independently (ablation)",
+    )
+    t.add_argument("--eval-every", type=_positive_int, help="iterations between evaluations")
+    t.add_argument("--eval-episodes", type=_positive_int, help="episodes per evaluation")
+    t.add_argument("--final-eval-episodes", type=_positive_int, help="episodes for the final policy")
+    t.add_argument("--checkpoint-every", type=int, help="iterations between checkpoints (0: every 30 s)")
+    t.add_argument("--out", default="runs", help="output folder (default runs)")
+    t.add_argument("--restart", action="store_true", help="ignore existing checkpoints, start over")
+    t.add_argument("--json", action="store_true", help="print one JSON object with the results")
+
+    e = sub.add_parser("evaluate", help="evaluate trained policies on fresh episodes")
+    e.add_argument("run_dir", help="a seed folder, or a folder holding seed_* folders")
+    e.add_argument("--episodes", type=_positive_int, default=100, help="episodes per seed (default 100)")
+    e.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("plot", help="plot every configuration found under a folder")
+    p.add_argument("dir", help="a folder of run folders (as written by train)")
+    p.add_argument("--out", help="PNG path (default DIR/curves.png)")
+    p.add_argument("--statistic", choices=["mean", "iqm"], default="mean")
+
+    sub.add_parser("list", help="list the figures, tasks, algorithms and policy families")
+
+    d = sub.add_parser("demo", help="the quickstart job: HT-SPG vs RPG on Mario and PMC")
+    d.add_argument("--out", default="runs/demo")
+    d.add_argument("--seeds", default="0-9")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``htspg`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return {
+            "train": _train,
+            "evaluate": _evaluate,
+            "plot": _plot,
+            "list": _list,
+            "demo": _demo,
+        }[args.command](args)
+    except HtspgError as exc:
+        print(f"htspg: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("htspg: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+
+
+def _emit(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=None) + "\n")
+
+
+def _train(args: argparse.Namespace) -> int:
+    from htspg.experiments.config import make_config, parse_seeds
+    from htspg.experiments.runner import train
+
+    config = make_config(
+        args.env,
+        args.algo,
+        args.policy,
+        seeds=parse_seeds(args.seeds),
+        iterations=args.iterations,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        beta=args.beta,
+        gamma=args.gamma,
+        sigma=args.sigma,
+        learn_sigma=args.learn_sigma,
+        location=args.location,
+        nu=args.nu,
+        shape=args.shape,
+        independent_batches=args.independent_batches,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        final_eval_episodes=args.final_eval_episodes,
+        checkpoint_every=args.checkpoint_every,
+    )
+    result = train(config, args.out, restart=args.restart)
+    if args.json:
+        _emit(result.to_json())
+    else:
+        for s in result.summaries:
+            print(
+                f"seed {s['seed']}: final success rate {s['final_success_rate']:.2f}, "
+                f"final return {s['final_mean_return']:.3f}, {s['env_steps']} env steps",
+                file=sys.stderr,
+            )
+        print(f"runs written under {Path(args.out) / config.env}", file=sys.stderr)
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from htspg.experiments.inspect import evaluate_run_dir
+
+    results = evaluate_run_dir(Path(args.run_dir), args.episodes, args.seed)
+    if args.json:
+        _emit({"run_dir": args.run_dir, "episodes": args.episodes, "seeds": results})
+    else:
+        for r in results:
+            print(
+                f"{r['run_dir']}: success rate {r['success_rate']:.3f}, mean return "
+                f"{r['mean_return']:.3f}, mean episode length {r['episode_length']:.1f}"
+            )
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from htspg.experiments.inspect import plot_dir
+
+    path = plot_dir(Path(args.dir), Path(args.out) if args.out else None, args.statistic)
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    from htspg.algorithms import ALGORITHMS
+    from htspg.distributions import family_names
+    from htspg.envs import ENV_IDS
+    from htspg.experiments.figures import FIGURES
+
+    print("figures:")
+    for name, fig in FIGURES.items():
+        print(f"  {name:<22} {fig.description}")
+    print("tasks:")
+    for name, env_id in ENV_IDS.items():
+        print(f"  {name:<22} {env_id}")
+    print("algorithms:  " + ", ".join(ALGORITHMS))
+    print("policies:    " + ", ".join(family_names()))
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from htspg.experiments.config import parse_seeds
+    from htspg.experiments.figures import FIGURES, run_figure
+
+    out = Path(args.out)
+    run_figure(FIGURES["demo"], out, seeds=parse_seeds(args.seeds))
+    print(f"wrote {out / 'demo.png'}, {out / 'demo.md'} and {out / 'results.json'}", file=sys.stderr)
+    print((out / "demo.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

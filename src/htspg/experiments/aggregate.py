@@ -1,0 +1,93 @@
+"""Statistics over seeds: learning curves on a common step grid, means and IQMs with 95%
+bootstrap intervals (rliable's recommendations: report intervals, never best-of runs)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.stats
+from numpy.typing import NDArray
+
+from htspg.experiments.store import read_json, read_progress
+
+Array = NDArray[np.float64]
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def iqm(values: Array, axis: int = 0) -> Array:
+    """Interquartile mean: the mean of the middle 50% (scipy's 25%-trimmed mean)."""
+    return scipy.stats.trim_mean(values, 0.25, axis=axis)
+
+
+def bootstrap_ci(
+    values: Array, statistic: str = "mean", confidence: float = 0.95, seed: int = 0
+) -> tuple[Array, Array, Array]:
+    """The statistic over axis 0 (seeds) and its percentile-bootstrap interval.
+
+    ``values`` is ``[n_seeds, ...]``; returns (point, low, high), each of shape ``values.shape[1:]``.
+    With a single seed the interval collapses to the point.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    fn = np.mean if statistic == "mean" else iqm
+    point = fn(values, axis=0)
+    if len(values) < 2 or np.all(values == values[:1]):
+        return point, point.copy(), point.copy()
+    res = scipy.stats.bootstrap(
+        (values,),
+        lambda x, axis: fn(x, axis=axis),
+        axis=0,
+        vectorized=True,
+        confidence_level=confidence,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    )
+    return point, res.confidence_interval.low, res.confidence_interval.high
+
+
+@dataclass(frozen=True)
+class SeedCurves:
+    """One configuration's evaluation curves, every seed on the same environment-step grid."""
+
+    label: str
+    steps: Array
+    success: Array  # [n_seeds, n_grid]
+    returns: Array  # [n_seeds, n_grid]
+    summaries: list[dict]
+
+
+def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 101) -> SeedCurves:
+    """Read every ``seed_*`` of a configuration folder and put its evaluations on one grid.
+
+    A seed's value at ``x`` steps is its latest evaluation at or before ``x`` simulated
+    environment steps (all batches counted). The grid ends at the smallest final step count
+    over the seeds, so every seed covers all of it.
+    """
+    seed_dirs = sorted(p for p in Path(config_dir).glob("seed_*") if (p / "progress.csv").exists())
+    if not seed_dirs:
+        raise FileNotFoundError(f"no seed_*/progress.csv under {config_dir}")
+    tables = []
+    for d in seed_dirs:
+        rows = [r for r in read_progress(d / "progress.csv") if r.get("eval_success_rate") is not None]
+        tables.append(rows)
+    end = min(rows[-1]["env_steps"] for rows in tables)
+    steps = np.linspace(0.0, end, grid_points)
+    success = np.empty((len(tables), grid_points))
+    returns = np.empty_like(success)
+    for i, rows in enumerate(tables):
+        x = np.array([r["env_steps"] for r in rows])
+        idx = np.searchsorted(x, steps, side="right") - 1
+        success[i] = np.array([r["eval_success_rate"] for r in rows])[idx]
+        returns[i] = np.array([r["eval_mean_return"] for r in rows])[idx]
+    summaries = [read_json(d / "summary.json") for d in seed_dirs if (d / "summary.json").exists()]
+    return SeedCurves(label or Path(config_dir).name, steps, success, returns, summaries)
+
+
+def steps_to_threshold(curves: SeedCurves, threshold: float) -> Array:
+    """Per seed, the first grid step count at which the success rate reaches ``threshold``
+    (NaN where it never does)."""
+    hit = curves.success >= threshold
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+    return np.where(first >= 0, curves.steps[np.maximum(first, 0)], np.nan)

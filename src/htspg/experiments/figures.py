@@ -1,0 +1,110 @@
+"""Figure definitions: which tasks × algorithms × policies × seeds make a figure, and running
+them into run folders, a PNG, a markdown table and ``results.json``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from htspg.experiments.aggregate import bootstrap_ci, load_curves, steps_to_threshold
+from htspg.experiments.config import make_config
+from htspg.experiments.runner import train
+from htspg.experiments.store import run_dir, write_json
+from htspg.plots import plot_learning_curves, results_table, write_table
+
+ALGO_LABELS = {"htspg": "HT-SPG", "rpg": "RPG", "momentum": "Momentum"}
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One curve of a figure: a configuration trained on every seed of the figure."""
+
+    env: str
+    algo: str
+    policy: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    label: str = ""
+
+    def display(self) -> str:
+        """The legend label, e.g. ``HT-SPG (Cauchy)``."""
+        return self.label or f"{ALGO_LABELS.get(self.algo, self.algo)} ({self.policy.capitalize()})"
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A figure: its entries, default seeds and a one-line description."""
+
+    name: str
+    description: str
+    entries: tuple[Entry, ...]
+    seeds: tuple[int, ...] = tuple(range(10))
+    threshold: float = 0.9
+
+
+FIGURES: dict[str, Figure] = {
+    "demo": Figure(
+        "demo",
+        "HT-SPG (Cauchy) vs RPG (Gaussian) on 1D Mario and Pathological Mountain Car, 10 seeds",
+        (
+            Entry("mario", "htspg", "cauchy"),
+            Entry("mario", "rpg", "gaussian"),
+            Entry("pmc", "htspg", "cauchy"),
+            Entry("pmc", "rpg", "gaussian"),
+        ),
+    ),
+}
+
+
+def run_figure(
+    figure: Figure,
+    out: Path | str,
+    *,
+    seeds: tuple[int, ...] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train every entry (resuming finished or interrupted runs), then plot and tabulate."""
+    out = Path(out)
+    seeds = seeds or figure.seeds
+    runs = out / "runs"
+    for entry in figure.entries:
+        config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
+        train(config, runs, progress=progress)
+    return summarize_figure(figure, out, seeds)
+
+
+def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[str, Any]:
+    """Aggregate the run folders of a figure into its PNG, table and ``results.json``."""
+    panels: dict[str, list] = {}
+    results: dict[str, Any] = {"figure": figure.name, "description": figure.description, "entries": []}
+    for entry in figure.entries:
+        config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
+        folder = run_dir(out / "runs", config.env, config.algo, config.policy, seeds[0]).parent
+        curves = load_curves(folder, entry.display())
+        panels.setdefault(config.env, []).append(curves)
+        succ = np.array([s["final_success_rate"] for s in curves.summaries])
+        point, lo, hi = bootstrap_ci(succ)
+        reach = steps_to_threshold(curves, figure.threshold)
+        results["entries"].append(
+            {
+                "env": config.env,
+                "label": entry.display(),
+                "config": config.to_json(),
+                "final_success_rate": {"mean": float(point), "ci95": [float(lo), float(hi)]},
+                "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
+                "threshold": figure.threshold,
+                "seeds": curves.summaries,
+            }
+        )
+    plot_learning_curves(panels, out / f"{figure.name}.png")
+    write_table(
+        out / f"{figure.name}.md",
+        figure.description,
+        results_table(panels, figure.threshold),
+        "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
+        "policy; means over seeds with 95% percentile-bootstrap intervals.\n",
+    )
+    write_json(out / "results.json", results)
+    return results
