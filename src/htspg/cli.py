@@ -77,8 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     t.add_argument("--env", default="mario", help=f"task: {', '.join(TASKS)} (default mario)")
-    t.add_argument("--algo", default="htspg", help=f"algorithm: {', '.join(ALGORITHMS)} (default htspg)")
-    t.add_argument("--policy", default="cauchy", help=f"family: {', '.join(family_names())} (default cauchy)")
+    t.add_argument(
+        "--algo", default="htspg", help=f"algorithm: {', '.join(ALGORITHMS)} (default htspg)"
+    )
+    t.add_argument(
+        "--policy", default="cauchy", help=f"family: {', '.join(family_names())} (default cauchy)"
+    )
     t.add_argument("--seeds", default="0", help="seeds, e.g. 0-9 or 0,3,5 (default 0)")
     t.add_argument("--iterations", type=_positive_int, help="parameter updates")
     t.add_argument("--batch-size", type=_positive_int, help="trajectories per batch (B)")
@@ -98,15 +102,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument("--eval-every", type=_positive_int, help="iterations between evaluations")
     t.add_argument("--eval-episodes", type=_positive_int, help="episodes per evaluation")
-    t.add_argument("--final-eval-episodes", type=_positive_int, help="episodes for the final policy")
-    t.add_argument("--checkpoint-every", type=int, help="iterations between checkpoints (0: every 30 s)")
+    t.add_argument(
+        "--final-eval-episodes", type=_positive_int, help="episodes for the final policy"
+    )
+    t.add_argument(
+        "--checkpoint-every", type=int, help="iterations between checkpoints (0: every 30 s)"
+    )
     t.add_argument("--out", default="runs", help="output folder (default runs)")
     t.add_argument("--restart", action="store_true", help="ignore existing checkpoints, start over")
     t.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
     e = sub.add_parser("evaluate", help="evaluate trained policies on fresh episodes")
     e.add_argument("run_dir", help="a seed folder, or a folder holding seed_* folders")
-    e.add_argument("--episodes", type=_positive_int, default=100, help="episodes per seed (default 100)")
+    e.add_argument(
+        "--episodes", type=_positive_int, default=100, help="episodes per seed (default 100)"
+    )
     e.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
     e.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -232,7 +242,9 @@ def _demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     run_figure(FIGURES["demo"], out, seeds=parse_seeds(args.seeds))
-    print(f"wrote {out / 'demo.png'}, {out / 'demo.md'} and {out / 'results.json'}", file=sys.stderr)
+    print(
+        f"wrote {out / 'demo.png'}, {out / 'demo.md'} and {out / 'results.json'}", file=sys.stderr
+    )
     print((out / "demo.md").read_text())
     return 0
 

@@ -89,12 +89,19 @@ class GeneralizedGaussian(Distribution):
         validate_args: bool | None = None,
     ):
         self.loc, self.scale, self.beta = torch.broadcast_tensors(
-            torch.as_tensor(loc), torch.as_tensor(scale), torch.as_tensor(beta, dtype=torch.as_tensor(loc).dtype)
+            torch.as_tensor(loc),
+            torch.as_tensor(scale),
+            torch.as_tensor(beta, dtype=torch.as_tensor(loc).dtype),
         )
         super().__init__(self.loc.shape, validate_args=validate_args)
 
     def _log_normalizer(self) -> torch.Tensor:
-        return torch.log(self.beta) - math.log(2.0) - torch.log(self.scale) - torch.lgamma(1.0 / self.beta)
+        return (
+            torch.log(self.beta)
+            - math.log(2.0)
+            - torch.log(self.scale)
+            - torch.lgamma(1.0 / self.beta)
+        )
 
     def sample(self, sample_shape: torch.Size = torch.Size()) -> torch.Tensor:  # noqa: B008
         """``|z|^β ~ Gamma(1/β, 1)`` with a random sign."""
@@ -219,7 +226,9 @@ def _student_t(nu: float = 2.0) -> Family:
 
 @register_family("logistic")
 def _logistic() -> Family:
-    return Family("logistic", Logistic, lambda rng, shape: rng.logistic(0.0, 1.0, shape), "logistic")
+    return Family(
+        "logistic", Logistic, lambda rng, shape: rng.logistic(0.0, 1.0, shape), "logistic"
+    )
 
 
 @register_family("gen-gaussian")

@@ -69,7 +69,8 @@ def results_table(panels: dict[str, list[SeedCurves]], threshold: float = 0.9) -
     """A markdown table: final success and return with 95% CIs, steps to threshold, wall time."""
     lines = [
         "| task | configuration | seeds | final success rate [95% CI] | final return [95% CI] "
-        f"| seeds reaching {threshold:g} | median steps to {threshold:g} | env steps / seed | wall s / run |",
+        f"| seeds reaching {threshold:g} | median steps to {threshold:g} "
+        "| env steps / seed | wall s / run |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for task, curves_list in panels.items():

@@ -39,8 +39,10 @@ class Location(ABC):
         """Initial parameters of one seed, drawn from ``rng`` when random."""
 
     @abstractmethod
-    def torch_location(self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray) -> torch.Tensor:
-        """μ for each row of ``obs`` ``[n, obs_dim]`` under ``theta[seed[i]]``, as ``[n, act_dim]``."""
+    def torch_location(
+        self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray
+    ) -> torch.Tensor:
+        """μ for each row of ``obs`` ``[n, obs_dim]`` under ``theta[seed[i]]``: ``[n, act_dim]``."""
 
     def numpy_location(self, theta: Array) -> NumpyLocation:
         """:meth:`torch_location` without gradients, on numpy arrays, with ``theta`` bound.
@@ -68,7 +70,9 @@ class LinearLocation(Location):
         """θ0 = 0: the paper starts from a policy centred on the zero action."""
         return np.zeros(self.num_params)
 
-    def torch_location(self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray) -> torch.Tensor:
+    def torch_location(
+        self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray
+    ) -> torch.Tensor:
         """θ[seed]ᵀ [s, 1]."""
         w = theta[torch.from_numpy(seed)].view(-1, self.act_dim, self.obs_dim + 1)
         return torch.einsum("nad,nd->na", w[..., :-1], obs) + w[..., -1]
@@ -119,7 +123,9 @@ class MLPLocation(Location):
                 x = torch.tanh(x)
         return x
 
-    def torch_location(self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray) -> torch.Tensor:
+    def torch_location(
+        self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray
+    ) -> torch.Tensor:
         """Each seed's network on its own rows (rows of one seed need not be contiguous)."""
         if len(seed) and (seed == seed[0]).all():
             return self._forward(theta[int(seed[0])], obs)
@@ -213,7 +219,9 @@ class Policy:
         return self.distribution(theta, obs, seed).log_prob(action).sum(-1)
 
 
-def make_location(kind: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64)) -> Location:
+def make_location(
+    kind: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64)
+) -> Location:
     """A location function by name: ``linear`` or ``mlp``."""
     if kind == "linear":
         return LinearLocation(obs_dim, act_dim)

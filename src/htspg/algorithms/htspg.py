@@ -49,7 +49,9 @@ class HTSPG(Algorithm):
         """Two batches, the tracked direction of eq. 13, the step of eq. 14."""
         xi = sampler.draw()
         now = sampler.estimate(state["theta"], xi)
-        prev = sampler.estimate(state["theta_prev"], sampler.draw() if self.independent_batches else xi)
+        prev = sampler.estimate(
+            state["theta_prev"], sampler.draw() if self.independent_batches else xi
+        )
         g = htspg_direction(state["tracking"], now.grad, prev.grad, self.beta)
         stats = IterationStats(
             env_steps=now.batch.steps_per_seed() + prev.batch.steps_per_seed(),

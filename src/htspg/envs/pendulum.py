@@ -1,4 +1,4 @@
-"""Sparse Pendulum (SPEC §1): Gymnasium Pendulum-v1 dynamics, reward 1 while within ±2° of upright."""
+"""Sparse Pendulum (SPEC §1): Pendulum-v1 dynamics, reward 1 while within ±2° of upright."""
 
 from __future__ import annotations
 
@@ -65,12 +65,16 @@ class SparsePendulum(BatchedTask):
         upright = np.abs(angle_normalize(th)) <= np.deg2rad(self.angle_limit_deg)
         if self.max_speed_reward is not None:
             upright &= np.abs(thdot) <= self.max_speed_reward
-        new_thdot = thdot + (3 * self.g / (2 * LENGTH) * np.sin(th) + 3.0 / (MASS * LENGTH**2) * u) * DT
+        new_thdot = (
+            thdot + (3 * self.g / (2 * LENGTH) * np.sin(th) + 3.0 / (MASS * LENGTH**2) * u) * DT
+        )
         new_thdot = np.clip(new_thdot, -MAX_SPEED, MAX_SPEED)
         new_th = th + new_thdot * DT
         reward = upright.astype(np.float64)
         terminated = np.zeros(len(state), dtype=bool)
-        return Transition(np.stack([new_th, new_thdot], axis=1), reward, terminated, {"upright": reward})
+        return Transition(
+            np.stack([new_th, new_thdot], axis=1), reward, terminated, {"upright": reward}
+        )
 
     def config(self) -> dict[str, Any]:
         """The task's parameters."""

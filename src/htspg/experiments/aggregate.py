@@ -26,7 +26,8 @@ def bootstrap_ci(
 ) -> tuple[Array, Array, Array]:
     """The statistic over axis 0 (seeds) and its percentile-bootstrap interval.
 
-    ``values`` is ``[n_seeds, ...]``; returns (point, low, high), each of shape ``values.shape[1:]``.
+    ``values`` is ``[n_seeds, ...]``; returns (point, low, high), each shaped
+    ``values.shape[1:]``.
     With a single seed the interval collapses to the point.
     """
     values = np.asarray(values, dtype=np.float64)
@@ -70,7 +71,9 @@ def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 1
         raise FileNotFoundError(f"no seed_*/progress.csv under {config_dir}")
     tables = []
     for d in seed_dirs:
-        rows = [r for r in read_progress(d / "progress.csv") if r.get("eval_success_rate") is not None]
+        rows = [
+            r for r in read_progress(d / "progress.csv") if r.get("eval_success_rate") is not None
+        ]
         tables.append(rows)
     end = min(rows[-1]["env_steps"] for rows in tables)
     steps = np.linspace(0.0, end, grid_points)

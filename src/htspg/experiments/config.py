@@ -79,7 +79,13 @@ class TrainConfig:
             raise HtspgError("seeds must name at least one seed")
         if any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
             raise HtspgError(f"seeds {list(self.seeds)} must be distinct non-negative integers")
-        for name in ("iterations", "batch_size", "eval_every", "eval_episodes", "final_eval_episodes"):
+        for name in (
+            "iterations",
+            "batch_size",
+            "eval_every",
+            "eval_episodes",
+            "final_eval_episodes",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise HtspgError(f"{name}={value} must be an integer >= 1")
@@ -99,7 +105,9 @@ class TrainConfig:
 
     def family_params(self) -> dict[str, float]:
         """Shape parameters of the chosen family."""
-        return {"student-t": {"nu": self.nu}, "gen-gaussian": {"beta": self.shape}}.get(self.policy, {})
+        return {"student-t": {"nu": self.nu}, "gen-gaussian": {"beta": self.shape}}.get(
+            self.policy, {}
+        )
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict."""

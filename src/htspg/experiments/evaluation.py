@@ -38,7 +38,7 @@ def evaluate(
     rngs: list[np.random.Generator],
     episodes: int,
 ) -> Evaluation:
-    """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed, stochastic actions."""
+    """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed (stochastic)."""
     xi = draw_noise(task, policy.family, rngs, episodes, horizon=task.max_episode_steps)
     batch = rollout(task, policy, theta, xi)
     events = {name: batch.per_seed(v) for name, v in batch.events.items()}

@@ -78,7 +78,11 @@ def run_figure(
 def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[str, Any]:
     """Aggregate the run folders of a figure into its PNG, table and ``results.json``."""
     panels: dict[str, list] = {}
-    results: dict[str, Any] = {"figure": figure.name, "description": figure.description, "entries": []}
+    results: dict[str, Any] = {
+        "figure": figure.name,
+        "description": figure.description,
+        "entries": [],
+    }
     for entry in figure.entries:
         config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
         folder = run_dir(out / "runs", config.env, config.algo, config.policy, seeds[0]).parent

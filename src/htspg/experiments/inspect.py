@@ -28,7 +28,9 @@ def seed_dirs(path: Path) -> list[Path]:
 def config_of(folder: Path) -> Any:
     """The :class:`TrainConfig` a seed folder was trained with."""
     raw = read_json(folder / "config.json")
-    keys = {k: v for k, v in raw.items() if k not in ("seed", "task", "num_params", "htspg_version")}
+    keys = {
+        k: v for k, v in raw.items() if k not in ("seed", "task", "num_params", "htspg_version")
+    }
     env, algo, policy = keys.pop("env"), keys.pop("algo"), keys.pop("policy")
     return make_config(env, algo, policy, seeds=(raw["seed"],), **keys)
 

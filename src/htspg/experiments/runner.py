@@ -86,7 +86,9 @@ def progress_columns(task: BatchedTask) -> list[str]:
     ]
 
 
-def _generator(state: dict[str, Any] | None, seed_seq: np.random.SeedSequence) -> np.random.Generator:
+def _generator(
+    state: dict[str, Any] | None, seed_seq: np.random.SeedSequence
+) -> np.random.Generator:
     rng = np.random.Generator(np.random.PCG64(seed_seq))
     if state is not None:
         rng.bit_generator.state = state
@@ -109,7 +111,9 @@ class SeedRun:
     summary: dict[str, Any] | None = None
 
     @classmethod
-    def open(cls, config: TrainConfig, comp: Components, out: Path, seed: int, restart: bool) -> SeedRun:
+    def open(
+        cls, config: TrainConfig, comp: Components, out: Path, seed: int, restart: bool
+    ) -> SeedRun:
         """Start a seed afresh, or resume it from its checkpoint, or load it when finished."""
         folder = run_dir(out, comp.task.name, config.algo, config.policy, seed)
         streams = np.random.SeedSequence(seed).spawn(len(STREAMS))
@@ -234,7 +238,9 @@ def _check_writable(out: Path) -> None:
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
-        raise HtspgError(f"output folder {out} is not writable ({exc.strerror}); choose another --out") from exc
+        raise HtspgError(
+            f"output folder {out} is not writable ({exc.strerror}); choose another --out"
+        ) from exc
 
 
 def _write_config(run: SeedRun, config: TrainConfig, comp: Components) -> None:
@@ -282,7 +288,9 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
     task, policy, algorithm = comp.task, comp.policy, comp.algorithm
     columns = progress_columns(task)
     state = {k: np.stack([r.state[k] for r in group]) for k in group[0].state}
-    sampler = Sampler(task, policy, [r.rngs["train"] for r in group], config.batch_size, config.gamma)
+    sampler = Sampler(
+        task, policy, [r.rngs["train"] for r in group], config.batch_size, config.gamma
+    )
     eval_rngs = [r.rngs["eval"] for r in group]
     wall0 = [r.wall_s for r in group]
     t0 = last_save = time.perf_counter()
@@ -290,13 +298,23 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
         ev = evaluate(task, policy, state["theta"], eval_rngs, config.eval_episodes)
         for i, run in enumerate(group):
             run.rows = [
-                {"iteration": 0, "env_steps": 0, "trajectories": 0, **_eval_columns(task, ev, i),
-                 "theta_norm": float(np.linalg.norm(state["theta"][i])), "wall_s": wall0[i]}
+                {
+                    "iteration": 0,
+                    "env_steps": 0,
+                    "trajectories": 0,
+                    **_eval_columns(task, ev, i),
+                    "theta_norm": float(np.linalg.norm(state["theta"][i])),
+                    "wall_s": wall0[i],
+                }
             ]
     for k in range(group[0].iteration + 1, config.iterations + 1):
         state, stats = algorithm.iterate(state, sampler)
         evaluated = k % config.eval_every == 0 or k == config.iterations
-        ev = evaluate(task, policy, state["theta"], eval_rngs, config.eval_episodes) if evaluated else None
+        ev = (
+            evaluate(task, policy, state["theta"], eval_rngs, config.eval_episodes)
+            if evaluated
+            else None
+        )
         elapsed = time.perf_counter() - t0
         batch = stats.batch
         train_events = {name: batch.per_seed(v) for name, v in batch.events.items()}
@@ -336,7 +354,9 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
             for run in group:
                 run.save(config, columns)
             last_save = time.perf_counter()
-    final = evaluate(task, policy, state["theta"], [r.rngs["final"] for r in group], config.final_eval_episodes)
+    final = evaluate(
+        task, policy, state["theta"], [r.rngs["final"] for r in group], config.final_eval_episodes
+    )
     for i, run in enumerate(group):
         run.summary = {
             "seed": run.seed,
