@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--checkpoint-every", type=int, help="iterations between checkpoints (0: every 30 s)"
     )
+    t.add_argument(
+        "--max-env-steps", type=int, help="stop each seed once it has simulated this many steps"
+    )
     t.add_argument("--out", default="runs", help="output folder (default runs)")
     t.add_argument("--restart", action="store_true", help="ignore existing checkpoints, start over")
     t.add_argument("--json", action="store_true", help="print one JSON object with the results")
@@ -181,6 +184,7 @@ def _train(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,
         checkpoint_every=args.checkpoint_every,
+        max_env_steps=args.max_env_steps,
     )
     result = train(config, args.out, restart=args.restart)
     if args.json:

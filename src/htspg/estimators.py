@@ -31,16 +31,23 @@ class GradientEstimate:
 
 
 def score_weighted_sum(policy: Policy, theta: Array, batch: Batch, weight: Array) -> Array:
-    """``(1/B) Σ_steps weight · ∇log π_θ(a|s)`` for each seed, as ``[S, d]``."""
-    theta_t = torch.from_numpy(np.ascontiguousarray(theta)).requires_grad_(True)
-    if batch.env_steps == 0:
-        return np.zeros_like(theta)
-    log_prob = policy.log_prob(
-        theta_t, torch.from_numpy(batch.obs), torch.from_numpy(batch.action), batch.seed
-    )
-    surrogate = torch.dot(log_prob, torch.from_numpy(weight)) / batch.batch_size
-    (grad,) = torch.autograd.grad(surrogate, theta_t)
-    return grad.numpy()
+    """``(1/B) Σ_steps weight · ∇log π_θ(a|s)`` for each seed, as ``[S, d]``.
+
+    One autograd pass per seed over its contiguous steps: a seed's gradient is then computed
+    from exactly the same numbers, in the same order, alone or batched with other seeds.
+    """
+    grad = np.zeros_like(theta)
+    obs, action, weight_t = (torch.from_numpy(x) for x in (batch.obs, batch.action, weight))
+    for s, steps in enumerate(batch.seed_slices()):
+        if steps.stop == steps.start:
+            continue
+        theta_s = torch.from_numpy(np.ascontiguousarray(theta[s : s + 1])).requires_grad_(True)
+        rows = np.zeros(steps.stop - steps.start, dtype=np.int64)
+        log_prob = policy.log_prob(theta_s, obs[steps], action[steps], rows)
+        surrogate = torch.dot(log_prob, weight_t[steps]) / batch.batch_size
+        (g,) = torch.autograd.grad(surrogate, theta_s)
+        grad[s] = g[0].numpy()
+    return grad
 
 
 def random_horizon_gradient(policy: Policy, theta: Array, batch: Batch, gamma: float) -> Array:

@@ -120,16 +120,26 @@ class Batch:
         """Mean over each seed's trajectories of a per-trajectory quantity."""
         return values.reshape(self.num_seeds, self.batch_size).mean(1)
 
+    def seed_slices(self) -> list[slice]:
+        """The contiguous range of steps of each seed (steps are laid out seed by seed)."""
+        ends = np.cumsum(self.steps_per_seed())
+        return [slice(int(e - n), int(e)) for e, n in zip(ends, self.steps_per_seed(), strict=True)]
+
     def reward_to_go(self, discount: float) -> Array:
         """``Σ_{t' ≥ t} discount^{t'} r_{t'}`` within each trajectory, at every step.
 
-        With ``discount = γ^½`` this is the weight of ∇log π(a_t|s_t) in eq. 9.
+        With ``discount = γ^½`` this is the weight of ∇log π(a_t|s_t) in eq. 9. Computed seed
+        by seed, so that a seed's values do not depend on which other seeds share the batch.
         """
         weighted = discount ** self.t.astype(np.float64) * self.reward
-        suffix = np.cumsum(weighted[::-1])[::-1]
-        ends = np.cumsum(self.length)  # index one past each trajectory's last step
-        after = np.append(suffix, 0.0)[ends]
-        return suffix - np.repeat(after, self.length)
+        out = np.empty_like(weighted)
+        lengths = self.length.reshape(self.num_seeds, self.batch_size)
+        for s, steps in enumerate(self.seed_slices()):
+            suffix = np.cumsum(weighted[steps][::-1])[::-1]
+            ends = np.cumsum(lengths[s])  # one past each trajectory's last step, seed-local
+            after = np.append(suffix, 0.0)[ends]
+            out[steps] = suffix - np.repeat(after, lengths[s])
+        return out
 
 
 def rollout(task: BatchedTask, policy: Policy, theta: Array, xi: RolloutNoise) -> Batch:

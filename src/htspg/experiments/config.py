@@ -44,6 +44,8 @@ class TrainConfig:
         eval_episodes: fixed-length evaluation episodes per seed at each evaluation.
         final_eval_episodes: evaluation episodes per seed for the final policy.
         checkpoint_every: checkpoint every this many iterations; 0 means every 30 s of work.
+        max_env_steps: stop a seed at the first iteration that brings its simulated
+            environment steps to at least this many (0: no step budget, only ``iterations``).
     """
 
     env: str = "mario"
@@ -66,6 +68,7 @@ class TrainConfig:
     eval_episodes: int = 20
     final_eval_episodes: int = 100
     checkpoint_every: int = 0
+    max_env_steps: int = 0
 
     def validate(self) -> TrainConfig:
         """Check every value; raise :class:`HtspgError` naming the first bad one."""
@@ -89,8 +92,10 @@ class TrainConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise HtspgError(f"{name}={value} must be an integer >= 1")
-        if not (isinstance(self.checkpoint_every, int) and self.checkpoint_every >= 0):
-            raise HtspgError(f"checkpoint_every={self.checkpoint_every} must be an integer >= 0")
+        for name in ("checkpoint_every", "max_env_steps"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 0):
+                raise HtspgError(f"{name}={value} must be an integer >= 0")
         _positive("lr", self.lr)
         _positive("sigma", self.sigma)
         _positive("nu", self.nu)
@@ -118,7 +123,7 @@ class TrainConfig:
     def fingerprint(self) -> dict[str, Any]:
         """What a checkpoint must match to be resumed: all but seeds, budget and bookkeeping."""
         d = self.to_json()
-        for key in ("seeds", "iterations", "checkpoint_every"):
+        for key in ("seeds", "iterations", "checkpoint_every", "max_env_steps"):
             d.pop(key)
         return d
 

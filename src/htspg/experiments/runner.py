@@ -151,7 +151,7 @@ class SeedRun:
             rows=meta["rows"],
         )
         summary = folder / "summary.json"
-        if run.iteration == config.iterations and summary.exists():
+        if _finished(config, run) and summary.exists():
             run.summary = read_json(summary)
         return run
 
@@ -283,20 +283,34 @@ def _eval_columns(task: BatchedTask, ev: Evaluation, i: int) -> dict[str, float]
     return row
 
 
+def _finished(config: TrainConfig, run: SeedRun) -> bool:
+    """Whether a seed has used its budget: the iterations, or the environment steps if set."""
+    if run.iteration >= config.iterations:
+        return True
+    return bool(config.max_env_steps) and run.env_steps >= config.max_env_steps
+
+
 def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar: Any) -> None:
-    """Step a group of seeds that stand at the same iteration to the end of the budget."""
+    """Step a group of seeds that stand at the same iteration until each has used its budget.
+
+    A seed that reaches its budget is evaluated, written and dropped from the group; the
+    others go on. Every random draw comes from a seed's own streams, so which seeds share a
+    group never changes a seed's results.
+    """
     task, policy, algorithm = comp.task, comp.policy, comp.algorithm
     columns = progress_columns(task)
     state = {k: np.stack([r.state[k] for r in group]) for k in group[0].state}
+    members = list(group)
     sampler = Sampler(
-        task, policy, [r.rngs["train"] for r in group], config.batch_size, config.gamma
+        task, policy, [r.rngs["train"] for r in members], config.batch_size, config.gamma
     )
-    eval_rngs = [r.rngs["eval"] for r in group]
-    wall0 = [r.wall_s for r in group]
+    wall0 = {r.seed: r.wall_s for r in members}
     t0 = last_save = time.perf_counter()
-    if group[0].iteration == 0:
-        ev = evaluate(task, policy, state["theta"], eval_rngs, config.eval_episodes)
-        for i, run in enumerate(group):
+    if members[0].iteration == 0:
+        ev = evaluate(
+            task, policy, state["theta"], [r.rngs["eval"] for r in members], config.eval_episodes
+        )
+        for i, run in enumerate(members):
             run.rows = [
                 {
                     "iteration": 0,
@@ -304,26 +318,22 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
                     "trajectories": 0,
                     **_eval_columns(task, ev, i),
                     "theta_norm": float(np.linalg.norm(state["theta"][i])),
-                    "wall_s": wall0[i],
+                    "wall_s": run.wall_s,
                 }
             ]
-    for k in range(group[0].iteration + 1, config.iterations + 1):
+    k = members[0].iteration
+    while members:
+        k += 1
         state, stats = algorithm.iterate(state, sampler)
-        evaluated = k % config.eval_every == 0 or k == config.iterations
-        ev = (
-            evaluate(task, policy, state["theta"], eval_rngs, config.eval_episodes)
-            if evaluated
-            else None
-        )
         elapsed = time.perf_counter() - t0
         batch = stats.batch
         train_events = {name: batch.per_seed(v) for name, v in batch.events.items()}
         mean_return = batch.per_seed(batch.episode_return)
-        for i, run in enumerate(group):
+        for i, run in enumerate(members):
             run.iteration = k
             run.env_steps += int(stats.env_steps[i])
             run.trajectories += int(stats.trajectories[i])
-            run.wall_s = wall0[i] + elapsed
+            run.wall_s = wall0[run.seed] + elapsed
             row: dict[str, Any] = {
                 "iteration": k,
                 "env_steps": run.env_steps,
@@ -338,26 +348,47 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
             for name, values in train_events.items():
                 if name != task.success_event:
                     row[f"{name}_rate"] = float(values[i])
-            if ev is not None:
-                row.update(_eval_columns(task, ev, i))
             run.rows.append(row)
             run.state = {key: value[i] for key, value in state.items()}
-        bar.update(1)
-        if ev is not None:
+        done = np.array([_finished(config, r) for r in members])
+        evaluated = np.flatnonzero(done | (k % config.eval_every == 0))
+        if evaluated.size:
+            ev = evaluate(
+                task,
+                policy,
+                state["theta"][evaluated],
+                [members[i].rngs["eval"] for i in evaluated],
+                config.eval_episodes,
+            )
+            for j, i in enumerate(evaluated):
+                members[i].rows[-1].update(_eval_columns(task, ev, j))
             bar.set_postfix(eval_success=f"{ev.success_rate.mean():.2f}", refresh=False)
+        bar.update(1)
+        if done.any():
+            _finalize(config, comp, [r for r, d in zip(members, done, strict=True) if d], columns)
+            keep = np.flatnonzero(~done)
+            members = [members[i] for i in keep]
+            state = {key: value[keep] for key, value in state.items()}
+            sampler.rngs = [r.rngs["train"] for r in members]
         due = (
             k % config.checkpoint_every == 0
             if config.checkpoint_every
             else time.perf_counter() - last_save >= CHECKPOINT_SECONDS
         )
-        if due and k < config.iterations:
-            for run in group:
+        if due and members:
+            for run in members:
                 run.save(config, columns)
             last_save = time.perf_counter()
+
+
+def _finalize(config: TrainConfig, comp: Components, runs: list[SeedRun], columns: list[str]) -> None:
+    """Evaluate the final policies of ``runs`` on fresh episodes; write their summaries."""
+    task = comp.task
+    theta = np.stack([r.state["theta"] for r in runs])
     final = evaluate(
-        task, policy, state["theta"], [r.rngs["final"] for r in group], config.final_eval_episodes
+        task, comp.policy, theta, [r.rngs["final"] for r in runs], config.final_eval_episodes
     )
-    for i, run in enumerate(group):
+    for i, run in enumerate(runs):
         run.summary = {
             "seed": run.seed,
             "final_success_rate": float(final.success_rate[i]),
