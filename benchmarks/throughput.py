@@ -29,7 +29,9 @@ from htspg.experiments.runner import build  # noqa: E402
 
 def batched(batch_size: int, seeds: int, iterations: int) -> tuple[int, float]:
     """Env steps and seconds of ``iterations`` HT-SPG iterations through the library."""
-    config = make_config("mario", "htspg", "cauchy", seeds=tuple(range(seeds)), batch_size=batch_size)
+    config = make_config(
+        "mario", "htspg", "cauchy", seeds=tuple(range(seeds)), batch_size=batch_size
+    )
     comp = build(config)
     rngs = [np.random.default_rng(s) for s in range(seeds)]
     theta0 = np.stack([comp.policy.initial_params(r) for r in rngs])

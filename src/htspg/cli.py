@@ -133,7 +133,42 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="the quickstart job: HT-SPG vs RPG on Mario and PMC")
     d.add_argument("--out", default="runs/demo")
     d.add_argument("--seeds", default="0-9")
+    _add_executor_arguments(d)
+
+    s = sub.add_parser(
+        "sweep",
+        help="run a grid of configurations described in a JSON file",
+        description="Expand GRID.json (envs × algos × policies × hyperparameters × seeds) into "
+        "jobs and run them; finished jobs are skipped and interrupted ones resume, so running "
+        "the same command again continues a sweep. See examples/grid_small.json.",
+    )
+    s.add_argument("grid", help="the grid's JSON file")
+    s.add_argument("--out", help="output folder (default: the grid's 'out', else runs)")
+    s.add_argument(
+        "--seeds-per-job", type=_positive_int, help="seeds a job trains together (default: all)"
+    )
+    _add_executor_arguments(s)
+    s.add_argument("--json", action="store_true", help="print one JSON object with the results")
     return parser
+
+
+def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    from htspg.experiments.executors import EXECUTORS
+
+    parser.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="inprocess",
+        help="where jobs run: this process (default), a process pool, or Ray",
+    )
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        help="processes of the pool / CPUs of a local Ray instance (default: all cores)",
+    )
+    parser.add_argument(
+        "--address", help="Ray: 'auto' or HEAD:6379 of a running cluster (default: start one)"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -147,6 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "plot": _plot,
             "list": _list,
             "demo": _demo,
+            "sweep": _sweep,
         }[args.command](args)
     except HtspgError as exc:
         print(f"htspg: error: {exc}", file=sys.stderr)
@@ -242,15 +278,35 @@ def _list(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     from htspg.experiments.config import parse_seeds
+    from htspg.experiments.executors import make_executor
     from htspg.experiments.figures import FIGURES, run_figure
 
     out = Path(args.out)
-    run_figure(FIGURES["demo"], out, seeds=parse_seeds(args.seeds))
+    executor = make_executor(args.executor, args.workers, args.address)
+    run_figure(FIGURES["demo"], out, seeds=parse_seeds(args.seeds), executor=executor)
     print(
         f"wrote {out / 'demo.png'}, {out / 'demo.md'} and {out / 'results.json'}", file=sys.stderr
     )
     print((out / "demo.md").read_text())
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from htspg.experiments.executors import make_executor
+    from htspg.experiments.grid import Grid
+    from htspg.experiments.sweep import run_sweep
+
+    grid = Grid.from_json(args.grid)
+    if args.seeds_per_job is not None:
+        grid = replace(grid, seeds_per_job=args.seeds_per_job)
+    executor = make_executor(args.executor, args.workers, args.address)
+    report = run_sweep(grid, executor, args.out)
+    print(report.table(), file=sys.stderr)
+    if args.json:
+        _emit(report.to_json())
+    return 0 if report.ok else 1
 
 
 if __name__ == "__main__":

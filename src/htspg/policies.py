@@ -138,6 +138,38 @@ class MLPLocation(Location):
         values = torch.cat([v for _, v in pieces])
         return out.index_copy(0, rows, values)
 
+    def numpy_location(self, theta: Array) -> NumpyLocation:
+        """The networks in numpy, weights unpacked once. Rows must come sorted by seed, as
+        the rollout's do; each seed's rows go through its own network as one block."""
+        nets = []
+        for flat in theta:
+            layers, offset = [], 0
+            for fan_in, fan_out in self.layers:
+                w = flat[offset : offset + fan_in * fan_out].reshape(fan_in, fan_out)
+                offset += fan_in * fan_out
+                layers.append((w, flat[offset : offset + fan_out]))
+                offset += fan_out
+            nets.append(layers)
+        last = len(self.layers) - 1
+
+        def forward(layers: list[tuple[Array, Array]], x: Array) -> Array:
+            for k, (w, b) in enumerate(layers):
+                x = x @ w + b
+                if k < last:
+                    x = np.tanh(x)
+            return x
+
+        def location(obs: Array, seed: IntArray) -> Array:
+            out = np.empty((len(obs), self.act_dim))
+            bounds = np.searchsorted(seed, np.arange(len(nets) + 1))
+            for s in range(len(nets)):
+                lo, hi = bounds[s], bounds[s + 1]
+                if hi > lo:
+                    out[lo:hi] = forward(nets[s], obs[lo:hi])
+            return out
+
+        return location
+
 
 @dataclass
 class Policy:

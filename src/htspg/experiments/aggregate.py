@@ -57,6 +57,7 @@ class SeedCurves:
     success: Array  # [n_seeds, n_grid]
     returns: Array  # [n_seeds, n_grid]
     summaries: list[dict]
+    raw: list[tuple[Array, Array]]  # per seed: (env_steps, eval success) of every evaluation
 
 
 def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 101) -> SeedCurves:
@@ -79,18 +80,24 @@ def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 1
     steps = np.linspace(0.0, end, grid_points)
     success = np.empty((len(tables), grid_points))
     returns = np.empty_like(success)
+    raw = []
     for i, rows in enumerate(tables):
         x = np.array([r["env_steps"] for r in rows])
+        y = np.array([r["eval_success_rate"] for r in rows])
         idx = np.searchsorted(x, steps, side="right") - 1
-        success[i] = np.array([r["eval_success_rate"] for r in rows])[idx]
+        success[i] = y[idx]
         returns[i] = np.array([r["eval_mean_return"] for r in rows])[idx]
+        raw.append((x, y))
     summaries = [read_json(d / "summary.json") for d in seed_dirs if (d / "summary.json").exists()]
-    return SeedCurves(label or Path(config_dir).name, steps, success, returns, summaries)
+    return SeedCurves(label or Path(config_dir).name, steps, success, returns, summaries, raw)
 
 
 def steps_to_threshold(curves: SeedCurves, threshold: float) -> Array:
-    """Per seed, the first grid step count at which the success rate reaches ``threshold``
-    (NaN where it never does)."""
-    hit = curves.success >= threshold
-    first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
-    return np.where(first >= 0, curves.steps[np.maximum(first, 0)], np.nan)
+    """Per seed, the environment steps simulated when an evaluation first reached
+    ``threshold`` success (NaN where none did), over the seed's whole run."""
+    out = np.full(len(curves.raw), np.nan)
+    for i, (x, y) in enumerate(curves.raw):
+        hit = np.flatnonzero(y >= threshold)
+        if hit.size:
+            out[i] = x[hit[0]]
+    return out

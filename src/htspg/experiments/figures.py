@@ -9,9 +9,11 @@ from typing import Any
 
 import numpy as np
 
+from htspg.errors import HtspgError
 from htspg.experiments.aggregate import bootstrap_ci, load_curves, steps_to_threshold
 from htspg.experiments.config import make_config
-from htspg.experiments.runner import train
+from htspg.experiments.executors import Executor, InProcessExecutor
+from htspg.experiments.grid import Job, split_jobs
 from htspg.experiments.store import run_dir, write_json
 from htspg.plots import plot_learning_curves, results_table, write_table
 
@@ -58,20 +60,45 @@ FIGURES: dict[str, Figure] = {
 }
 
 
+def figure_jobs(
+    figure: Figure,
+    out: Path | str,
+    seeds: tuple[int, ...] | None = None,
+    seeds_per_job: int | None = None,
+) -> list[Job]:
+    """The jobs that train every entry of ``figure`` into ``out/runs``, in entry order."""
+    seeds = seeds or figure.seeds
+    jobs: list[Job] = []
+    for entry in figure.entries:
+        config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
+        jobs.extend(split_jobs(config, Path(out) / "runs", seeds_per_job))
+    return jobs
+
+
 def run_figure(
     figure: Figure,
     out: Path | str,
     *,
     seeds: tuple[int, ...] | None = None,
     progress: bool = True,
+    executor: Executor | None = None,
 ) -> dict[str, Any]:
-    """Train every entry (resuming finished or interrupted runs), then plot and tabulate."""
+    """Train every entry (resuming finished or interrupted runs), then plot and tabulate.
+
+    ``executor`` runs the jobs (default: in this process); a parallel one gets one job per
+    seed so that it has work for every worker.
+    """
     out = Path(out)
     seeds = seeds or figure.seeds
-    runs = out / "runs"
-    for entry in figure.entries:
-        config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
-        train(config, runs, progress=progress)
+    executor = executor or InProcessExecutor()
+    per_job = None if isinstance(executor, InProcessExecutor) else 1
+    results = executor.run(figure_jobs(figure, out, seeds, per_job), progress=progress)
+    failed = [r for r in results if r.status == "failed"]
+    if failed:
+        raise HtspgError(
+            f"{len(failed)} of {len(results)} jobs of figure {figure.name!r} failed; first: "
+            f"{failed[0].job.label}: {(failed[0].error or '').strip()}"
+        )
     return summarize_figure(figure, out, seeds)
 
 

@@ -93,7 +93,7 @@ class Job:
         return [run_dir(self.out, c.env, c.algo, c.policy, seed) for seed in c.seeds]
 
     def finished(self) -> bool:
-        """Every seed has a ``summary.json`` at this budget, written by this configuration.
+        """Every seed has a ``summary.json`` for this budget, written by this configuration.
 
         A folder written by another configuration does not count, so the runner gets to report
         the mismatch instead of the executor silently reusing foreign results.
@@ -112,9 +112,19 @@ class Job:
                 return False
             if {k: written.get(k) for k in fingerprint} != fingerprint:
                 return False
-            if done.get("iterations") != self.config.iterations:
+            if not self._budget_used(done):
                 return False
         return True
+
+    def _budget_used(self, summary: dict[str, Any]) -> bool:
+        """The runner's own rule: the iterations, or the environment steps when capped."""
+        c = self.config
+        iterations, steps = summary.get("iterations"), summary.get("env_steps")
+        if not (isinstance(iterations, int) and isinstance(steps, int)):
+            return False
+        if iterations == c.iterations:
+            return True
+        return bool(c.max_env_steps) and iterations < c.iterations and steps >= c.max_env_steps
 
     def load_result(self) -> dict[str, Any]:
         """The finished job's result in the shape of ``RunResult.to_json()``, read from disk."""

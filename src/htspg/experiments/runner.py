@@ -381,7 +381,9 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
             last_save = time.perf_counter()
 
 
-def _finalize(config: TrainConfig, comp: Components, runs: list[SeedRun], columns: list[str]) -> None:
+def _finalize(
+    config: TrainConfig, comp: Components, runs: list[SeedRun], columns: list[str]
+) -> None:
     """Evaluate the final policies of ``runs`` on fresh episodes; write their summaries."""
     task = comp.task
     theta = np.stack([r.state["theta"] for r in runs])
