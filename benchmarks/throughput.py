@@ -6,7 +6,8 @@ Measures environment steps simulated per second (all batches counted) of HT-SPG 
 σ = 0.01, the task's default step size) over full training runs, for B = 16 × 10 seeds
 stepped together and for B = 256 × 1 seed; then the same algorithm written the way a typical
 paper script is — a Python loop over trajectories and steps, one Gymnasium ``step`` per action
-(with the score in numpy, so the reference is a fast naive loop) — and prints the ratios. Single core: torch and BLAS use one thread.
+(with the score in numpy, so the reference is a fast naive loop) — and prints the ratios.
+Single core: torch and BLAS use one thread.
 """
 
 from __future__ import annotations
