@@ -100,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="HT-SPG: draw the batch at θ_{k-1} independently (ablation)",
     )
+    t.add_argument("--alpha", type=_float, help="STORM-PG momentum α (default 0.9)")
+    t.add_argument("--initial-batch-size", type=int, help="STORM-PG initial batch S0 (0: 4B)")
+    t.add_argument("--horizon", type=int, help="STORM-PG fixed horizon H (0: round(E[T]))")
+    t.add_argument("--weight-clip", type=_float, help="STORM-PG importance-weight cap (0: none)")
     t.add_argument("--eval-every", type=_positive_int, help="iterations between evaluations")
     t.add_argument("--eval-episodes", type=_positive_int, help="episodes per evaluation")
     t.add_argument(
@@ -221,6 +225,10 @@ def _train(args: argparse.Namespace) -> int:
         final_eval_episodes=args.final_eval_episodes,
         checkpoint_every=args.checkpoint_every,
         max_env_steps=args.max_env_steps,
+        alpha=args.alpha,
+        initial_batch_size=args.initial_batch_size,
+        horizon=args.horizon,
+        weight_clip=args.weight_clip,
     )
     result = train(config, args.out, restart=args.restart)
     if args.json:

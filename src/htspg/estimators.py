@@ -6,6 +6,9 @@ The random-horizon gradient of eq. 9,
 
 is computed in its reward-to-go form Σ_τ ∇log π_θ(a_τ|s_τ) · Σ_{t≥τ} γ^{t/2} r_t, by one
 autograd pass over every step of the batch, and averaged over each seed's trajectories.
+
+STORM-PG's fixed-horizon GPOMDP estimate and its importance-weighted off-policy form
+(Yuan et al. 2020) reuse the same weighted-score sum with other weights.
 """
 
 from __future__ import annotations
@@ -53,3 +56,53 @@ def score_weighted_sum(policy: Policy, theta: Array, batch: Batch, weight: Array
 def random_horizon_gradient(policy: Policy, theta: Array, batch: Batch, gamma: float) -> Array:
     """The unbiased estimate of ∇J(θ) of eq. 9, per seed, from random-horizon trajectories."""
     return score_weighted_sum(policy, theta, batch, batch.reward_to_go(np.sqrt(gamma)))
+
+
+def gpomdp_gradient(policy: Policy, theta: Array, batch: Batch, gamma: float) -> Array:
+    """GPOMDP: Σ_h (Σ_{t≤h} ∇log π_θ(a_t|s_t)) γ^h r_h over fixed-horizon trajectories."""
+    return score_weighted_sum(policy, theta, batch, batch.reward_to_go(gamma))
+
+
+def log_likelihoods(policy: Policy, theta: Array, batch: Batch) -> Array:
+    """log π_θ(a_t|s_t) at every step of the batch, each seed under its own parameters."""
+    out = np.empty(batch.env_steps)
+    obs, action = torch.from_numpy(batch.obs), torch.from_numpy(batch.action)
+    with torch.no_grad():
+        for s, steps in enumerate(batch.seed_slices()):
+            rows = np.zeros(steps.stop - steps.start, dtype=np.int64)
+            theta_s = torch.from_numpy(np.ascontiguousarray(theta[s : s + 1]))
+            out[steps] = policy.log_prob(theta_s, obs[steps], action[steps], rows).numpy()
+    return out
+
+
+def importance_weights(
+    policy: Policy,
+    target: Array,
+    behaviour: Array,
+    batch: Batch,
+    clip: float | None = None,
+) -> Array:
+    """Per-step weights w_h = Π_{t≤h} π_target(a_t|s_t) / π_behaviour(a_t|s_t).
+
+    ``batch`` was sampled under ``behaviour``; the product runs within each trajectory.
+    With ``clip`` the weights are capped at that value (STORM-PG uses none by default).
+    """
+    log_ratio = log_likelihoods(policy, target, batch) - log_likelihoods(policy, behaviour, batch)
+    weights = np.exp(batch.prefix_sums(log_ratio))
+    if clip is not None:
+        weights = np.minimum(weights, clip)
+    return weights
+
+
+def off_policy_gpomdp_gradient(
+    policy: Policy,
+    theta: Array,
+    batch: Batch,
+    gamma: float,
+    weights: Array,
+) -> Array:
+    """Σ_h w_h (Σ_{t≤h} ∇log π_θ(a_t|s_t)) γ^h r_h: GPOMDP at ``theta`` from another policy's
+    trajectories, through per-step importance weights ``w_h``."""
+    weighted = weights * gamma ** batch.t.astype(np.float64) * batch.reward
+    return score_weighted_sum(policy, theta, batch, batch.suffix_sums(weighted))
+

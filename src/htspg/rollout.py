@@ -125,21 +125,37 @@ class Batch:
         ends = np.cumsum(self.steps_per_seed())
         return [slice(int(e - n), int(e)) for e, n in zip(ends, self.steps_per_seed(), strict=True)]
 
+    def suffix_sums(self, values: Array) -> Array:
+        """``Σ_{t' ≥ t} values_{t'}`` within each trajectory, at every step.
+
+        Computed seed by seed, so that a seed's sums never depend on which other seeds share
+        the batch.
+        """
+        out = np.empty_like(values)
+        lengths = self.length.reshape(self.num_seeds, self.batch_size)
+        for s, steps in enumerate(self.seed_slices()):
+            suffix = np.cumsum(values[steps][::-1])[::-1]
+            after = np.append(suffix, 0.0)[np.cumsum(lengths[s])]
+            out[steps] = suffix - np.repeat(after, lengths[s])
+        return out
+
+    def prefix_sums(self, values: Array) -> Array:
+        """``Σ_{t' ≤ t} values_{t'}`` within each trajectory, at every step (seed by seed)."""
+        out = np.empty_like(values)
+        lengths = self.length.reshape(self.num_seeds, self.batch_size)
+        for s, steps in enumerate(self.seed_slices()):
+            total = np.cumsum(values[steps])
+            starts = np.cumsum(lengths[s]) - lengths[s]
+            before = np.concatenate([[0.0], total])[starts]
+            out[steps] = total - np.repeat(before, lengths[s])
+        return out
+
     def reward_to_go(self, discount: float) -> Array:
         """``Σ_{t' ≥ t} discount^{t'} r_{t'}`` within each trajectory, at every step.
 
-        With ``discount = γ^½`` this is the weight of ∇log π(a_t|s_t) in eq. 9. Computed seed
-        by seed, so that a seed's values do not depend on which other seeds share the batch.
+        With ``discount = γ^½`` this is the weight of ∇log π(a_t|s_t) in eq. 9.
         """
-        weighted = discount ** self.t.astype(np.float64) * self.reward
-        out = np.empty_like(weighted)
-        lengths = self.length.reshape(self.num_seeds, self.batch_size)
-        for s, steps in enumerate(self.seed_slices()):
-            suffix = np.cumsum(weighted[steps][::-1])[::-1]
-            ends = np.cumsum(lengths[s])  # one past each trajectory's last step, seed-local
-            after = np.append(suffix, 0.0)[ends]
-            out[steps] = suffix - np.repeat(after, lengths[s])
-        return out
+        return self.suffix_sums(discount ** self.t.astype(np.float64) * self.reward)
 
 
 def rollout(task: BatchedTask, policy: Policy, theta: Array, xi: RolloutNoise) -> Batch:

@@ -9,12 +9,14 @@ from htspg.algorithms.base import Algorithm, IterationStats, Sampler, State
 from htspg.algorithms.htspg import HTSPG, htspg_direction
 from htspg.algorithms.momentum import Momentum, momentum_direction
 from htspg.algorithms.rpg import RPG, rpg_update
+from htspg.algorithms.storm_pg import StormPG, storm_direction
 from htspg.errors import choice_error
 
 ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
     "htspg": HTSPG,
     "rpg": RPG,
     "momentum": Momentum,
+    "storm-pg": StormPG,
 }
 
 #: the hyperparameters each algorithm takes from a training config
@@ -22,6 +24,7 @@ HYPERPARAMETERS: dict[str, tuple[str, ...]] = {
     "htspg": ("lr", "beta", "independent_batches"),
     "rpg": ("lr",),
     "momentum": ("lr", "beta"),
+    "storm-pg": ("lr", "alpha", "initial_batch_size", "horizon", "weight_clip", "gamma"),
 }
 
 
@@ -41,9 +44,11 @@ __all__ = [
     "IterationStats",
     "Momentum",
     "Sampler",
+    "StormPG",
     "State",
     "htspg_direction",
     "make_algorithm",
     "momentum_direction",
     "rpg_update",
+    "storm_direction",
 ]

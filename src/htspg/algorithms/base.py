@@ -41,11 +41,15 @@ class Sampler:
     batch_size: int
     gamma: float
 
-    def draw(self) -> RolloutNoise:
-        """Fresh randomness ξ for one batch of random-horizon trajectories per seed."""
-        return draw_noise(
-            self.task, self.policy.family, self.rngs, self.batch_size, gamma=self.gamma
-        )
+    def draw(self, batch_size: int | None = None, horizon: int | None = None) -> RolloutNoise:
+        """Fresh randomness ξ for one batch per seed: random horizons, or ``horizon`` steps.
+
+        ``batch_size`` defaults to the sampler's B.
+        """
+        size = batch_size or self.batch_size
+        if horizon is not None:
+            return draw_noise(self.task, self.policy.family, self.rngs, size, horizon=horizon)
+        return draw_noise(self.task, self.policy.family, self.rngs, size, gamma=self.gamma)
 
     def sample(self, theta: Array, xi: RolloutNoise) -> Batch:
         """The trajectories of ``xi`` played under ``theta``."""

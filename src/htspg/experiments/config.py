@@ -44,6 +44,10 @@ class TrainConfig:
         eval_episodes: fixed-length evaluation episodes per seed at each evaluation.
         final_eval_episodes: evaluation episodes per seed for the final policy.
         checkpoint_every: checkpoint every this many iterations; 0 means every 30 s of work.
+        alpha: STORM-PG's momentum parameter α (1: plain SGD, 0: SARAH).
+        initial_batch_size: STORM-PG's initial batch S0 (0: 4 × batch_size).
+        horizon: STORM-PG's fixed GPOMDP horizon H (0: round(E[T]) = 198 at γ = 0.99).
+        weight_clip: STORM-PG's cap on importance weights (0: no clipping).
         max_env_steps: stop a seed at the first iteration that brings its simulated
             environment steps to at least this many (0: no step budget, only ``iterations``).
     """
@@ -68,6 +72,10 @@ class TrainConfig:
     eval_episodes: int = 20
     final_eval_episodes: int = 100
     checkpoint_every: int = 0
+    alpha: float = 0.9
+    initial_batch_size: int = 0
+    horizon: int = 0
+    weight_clip: float = 0.0
     max_env_steps: int = 0
 
     def validate(self) -> TrainConfig:
@@ -92,7 +100,7 @@ class TrainConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise HtspgError(f"{name}={value} must be an integer >= 1")
-        for name in ("checkpoint_every", "max_env_steps"):
+        for name in ("checkpoint_every", "max_env_steps", "initial_batch_size", "horizon"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 0):
                 raise HtspgError(f"{name}={value} must be an integer >= 0")
@@ -104,6 +112,10 @@ class TrainConfig:
             raise HtspgError(f"gamma={self.gamma} must lie in the open interval (0, 1)")
         if not (0.0 < self.beta <= 1.0):
             raise HtspgError(f"beta={self.beta} must lie in (0, 1]")
+        if not (0.0 <= self.alpha <= 1.0):
+            raise HtspgError(f"alpha={self.alpha} must lie in [0, 1]")
+        if not (math.isfinite(self.weight_clip) and self.weight_clip >= 0):
+            raise HtspgError(f"weight_clip={self.weight_clip} must be >= 0 (0: no clipping)")
         if any(h < 1 for h in self.hidden):
             raise HtspgError(f"hidden={list(self.hidden)} must be positive layer sizes")
         return self

@@ -21,6 +21,7 @@ import torch
 
 from htspg import __version__
 from htspg.algorithms import Algorithm, Sampler, make_algorithm
+from htspg.algorithms.storm_pg import default_horizon
 from htspg.distributions import make_family
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
@@ -62,6 +63,11 @@ def build(config: TrainConfig) -> Components:
         lr=config.lr,
         beta=config.beta,
         independent_batches=config.independent_batches,
+        alpha=config.alpha,
+        initial_batch_size=config.initial_batch_size or 4 * config.batch_size,
+        horizon=config.horizon or default_horizon(config.gamma),
+        weight_clip=config.weight_clip or None,
+        gamma=config.gamma,
     )
     return Components(task, policy, algorithm)
 

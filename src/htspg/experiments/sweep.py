@@ -43,7 +43,8 @@ class SweepReport:
                 f"{sum(s['final_success_rate'] for s in seeds) / len(seeds):.2f}" if seeds else "-"
             )
             steps = str((r.result or {}).get("env_steps", "-"))
-            rows.append((r.job.label, r.status, success, steps, f"{r.wall_s:.1f}"))
+            wall = "-" if r.status == "skipped" else f"{r.wall_s:.1f}"
+            rows.append((r.job.label, r.status, success, steps, wall))
         widths = [max(len(row[c]) for row in rows) for c in range(len(header))]
         lines = [
             "  ".join(
