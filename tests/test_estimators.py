@@ -8,6 +8,7 @@ differences of J itself.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -26,17 +27,12 @@ GAMMA = 0.64  # γ^½ = 0.8: the horizon cuts the second step off a fifth of the
 STARTS = (-0.5, 1.0)
 C0, C1 = 0.3, 0.2
 THETAS = [(0.0, 0.0), (0.6, -0.4), (-1.0, 0.5)]
-FAMILIES = ["gaussian", "cauchy", "student-t"]
+FAMILIES = ["gaussian", "cauchy", "student-t", "laplace", "logistic"]
 
 
 def first_reward(a: Array) -> Array:
     """r_0(a) = exp(-(a - c0)²): smooth and bounded."""
     return np.exp(-((a - C0) ** 2))
-
-
-def first_reward_slope(a: Array) -> Array:
-    """r_0'(a)."""
-    return -2.0 * (a - C0) * first_reward(a)
 
 
 class BanditTask(BatchedTask):
@@ -75,28 +71,50 @@ class BanditTask(BatchedTask):
         return Transition(next_state, reward, terminated, {"hit": (reward > 0.5) * 1.0})
 
 
+#: (pdf, survival function) of each family's standard form, written out for fast quadrature
+DENSITIES: dict[str, tuple[Callable[[float], float], Callable[[float], float]]] = {
+    "gaussian": (
+        lambda z: math.exp(-0.5 * z * z) / math.sqrt(2 * math.pi),
+        lambda x: 0.5 * math.erfc(x / math.sqrt(2)),
+    ),
+    "cauchy": (lambda z: 1 / (math.pi * (1 + z * z)), lambda x: 0.5 - math.atan(x) / math.pi),
+    "student-t": (  # ν = 2
+        lambda z: (2 + z * z) ** -1.5,
+        lambda x: 0.5 - x / (2 * math.sqrt(2 + x * x)),
+    ),
+    "laplace": (
+        lambda z: 0.5 * math.exp(-abs(z)),
+        lambda x: 0.5 * math.exp(-x) if x >= 0 else 1 - 0.5 * math.exp(x),
+    ),
+    "logistic": (
+        lambda z: math.exp(-abs(z)) / (1 + math.exp(-abs(z))) ** 2,
+        lambda x: 0.5 - 0.5 * math.tanh(x / 2),
+    ),
+}
+
+
 def _expect(family: Family, fn: Callable[[float], float]) -> float:
-    """E[fn(Z)] for Z from the family's standard form, by quadrature."""
-    pdf = family.scipy().pdf
-    parts = [(-np.inf, -1.0), (-1.0, 0.0), (0.0, 1.0), (1.0, np.inf)]
+    """E[fn(Z)] for Z from the family's standard form, by adaptive quadrature."""
+    pdf = DENSITIES[family.name][0]
+    parts = [(-math.inf, -1.0), (-1.0, 0.0), (0.0, 1.0), (1.0, math.inf)]
     return sum(
-        scipy.integrate.quad(lambda z: fn(z) * pdf(z), lo, hi, epsabs=1e-13, epsrel=1e-12)[0]
+        scipy.integrate.quad(lambda z: fn(z) * pdf(z), lo, hi, epsabs=1e-12, epsrel=1e-11)[0]
         for lo, hi in parts
     )
 
 
 def exact_objective(family: Family, theta: Array, steps: int) -> float:
     """J(θ) = E[r_0 + γ r_1] (γ r_1 only with two steps)."""
-    slope, bias = theta
-    sf = family.scipy().sf
+    slope, bias = (float(x) for x in theta)
+    sf = DENSITIES[family.name][1]
     total = 0.0
     for s in STARTS:
         mu0 = slope * s + bias
-        value = _expect(family, lambda z, mu0=mu0: first_reward(mu0 + SIGMA * z))
+        value = _expect(family, lambda z, mu0=mu0: math.exp(-((mu0 + SIGMA * z - C0) ** 2)))
         if steps == 2:
             value += GAMMA * _expect(
                 family,
-                lambda z, mu0=mu0: sf((C1 - slope * np.tanh(mu0 + SIGMA * z) - bias) / SIGMA),
+                lambda z, mu0=mu0: sf((C1 - slope * math.tanh(mu0 + SIGMA * z) - bias) / SIGMA),
             )
         total += value / len(STARTS)
     return total
@@ -104,25 +122,32 @@ def exact_objective(family: Family, theta: Array, steps: int) -> float:
 
 def exact_gradient(family: Family, theta: Array, steps: int) -> Array:
     """∇J(θ) by the pathwise derivative a = μ + σz, each expectation by quadrature."""
-    slope, bias = theta
-    pdf = family.scipy().pdf
+    slope, bias = (float(x) for x in theta)
+    pdf = DENSITIES[family.name][0]
     grad = np.zeros(2)
     for s in STARTS:
-        phi0 = np.array([s, 1.0])
+        phi0 = (s, 1.0)
         mu0 = slope * s + bias
-        g = _expect(family, lambda z, mu0=mu0: first_reward_slope(mu0 + SIGMA * z)) * phi0
-        if steps == 2:
-            for i in range(2):
 
-                def second(z: float, mu0: float = mu0, i: int = i, phi0: Array = phi0) -> float:
-                    a0 = mu0 + SIGMA * z
-                    mu1 = slope * np.tanh(a0) + bias
-                    dmu1 = np.array([np.tanh(a0), 1.0]) + slope * (1 - np.tanh(a0) ** 2) * phi0
-                    # d/dμ P(μ + σZ > c1) = pdf((c1 - μ)/σ) / σ
-                    return pdf((C1 - mu1) / SIGMA) / SIGMA * dmu1[i]
+        def first(z: float, mu0: float = mu0) -> float:
+            a0 = mu0 + SIGMA * z
+            return -2.0 * (a0 - C0) * math.exp(-((a0 - C0) ** 2))  # r_0'(a_0)
 
-                g[i] += GAMMA * _expect(family, second)
-        grad += g / len(STARTS)
+        slope0 = _expect(family, first)
+        for i in range(2):
+            grad[i] += slope0 * phi0[i] / len(STARTS)
+            if steps == 1:
+                continue
+
+            def second(z: float, mu0: float = mu0, i: int = i, phi: float = phi0[i]) -> float:
+                a0 = mu0 + SIGMA * z
+                mu1 = slope * math.tanh(a0) + bias
+                # μ_1 = θ_s tanh(θ_s s + θ_b + σz) + θ_b, differentiated in θ_i
+                dmu1 = (math.tanh(a0), 1.0)[i] + slope * (1 - math.tanh(a0) ** 2) * phi
+                # d/dμ P(μ + σZ > c1) = pdf((c1 - μ)/σ) / σ
+                return pdf((C1 - mu1) / SIGMA) / SIGMA * dmu1
+
+            grad[i] += GAMMA * _expect(family, second) / len(STARTS)
     return grad
 
 
@@ -141,10 +166,11 @@ def monte_carlo(
     seeds: int = 50,
     batch_size: int = 2000,
     weights: Callable[[Batch], Array] | None = None,
+    stream: int = 0,
 ) -> tuple[Array, Array, Batch]:
     """Mean and standard error of ``seeds`` independent batch estimates of ∇J."""
     task = BanditTask(steps)
-    rngs = [np.random.default_rng(1000 + k) for k in range(seeds)]
+    rngs = [np.random.default_rng([stream, k]) for k in range(seeds)]
     thetas = np.tile(theta, (seeds, 1))
     batch = rollout(
         task, policy, thetas, draw_noise(task, policy.family, rngs, batch_size, gamma=GAMMA)
@@ -157,12 +183,16 @@ def monte_carlo(
 
 
 @pytest.mark.parametrize("steps", [1, 2])
-@pytest.mark.parametrize("family_name", ["gaussian", "cauchy"])
+@pytest.mark.parametrize("family_name", FAMILIES)
 def test_exact_gradient_matches_finite_differences(family_name: str, steps: int) -> None:
     """The quadrature reference ∇J agrees with central differences of the quadrature J."""
     family = _family(family_name)
+    pdf, sf = DENSITIES[family_name]
+    for z in (-30.0, -2.0, -0.3, 0.0, 0.7, 4.0):
+        assert pdf(z) == pytest.approx(family.scipy().pdf(z), rel=1e-12)
+        assert sf(z) == pytest.approx(family.scipy().sf(z), rel=1e-10)
     for theta in map(np.array, THETAS):
-        h = 1e-4
+        h = 1e-3
         fd = np.array(
             [
                 (
@@ -182,9 +212,9 @@ def test_random_horizon_gradient_is_unbiased(family_name: str, steps: int) -> No
     """The mean of 100k-trajectory estimates lies within 4 standard errors of the exact ∇J."""
     family = _family(family_name)
     policy = _policy(family)
-    for theta in map(np.array, THETAS):
+    for i, theta in enumerate(map(np.array, THETAS)):
         exact = exact_gradient(family, theta, steps)
-        mean, se = monte_carlo(policy, theta, steps)[:2]
+        mean, se = monte_carlo(policy, theta, steps, stream=i)[:2]
         assert np.all(se > 0) and np.all(se < 0.02)
         assert np.all(np.abs(mean - exact) < 4 * se), (theta.tolist(), mean, exact, se)
 

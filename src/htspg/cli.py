@@ -11,7 +11,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from htspg.errors import HtspgError
 
@@ -55,13 +55,22 @@ def _defaults_epilog() -> str:
     return "\n".join(lines)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors: the bad value and what is allowed, not the usage
+    (subcommand parsers inherit this class)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``prog: error: message`` as one line and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from htspg.algorithms import ALGORITHMS
     from htspg.distributions import family_names
     from htspg.envs import TASKS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="htspg",
         description="Heavy-tailed policy gradients (HT-SPG) for sparse-reward continuous control.",
     )
@@ -105,6 +114,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--horizon", type=int, help="STORM-PG fixed horizon H (0: round(E[T]))")
     t.add_argument("--weight-clip", type=_float, help="STORM-PG importance-weight cap (0: none)")
     t.add_argument("--eval-every", type=_positive_int, help="iterations between evaluations")
+    t.add_argument(
+        "--eval-every-steps",
+        type=int,
+        help="evaluate each time a seed crosses a multiple of N steps",
+    )
+    t.add_argument("--tag", help="variant name appended to the run folder")
     t.add_argument("--eval-episodes", type=_positive_int, help="episodes per evaluation")
     t.add_argument(
         "--final-eval-episodes", type=_positive_int, help="episodes for the final policy"
@@ -124,7 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--episodes", type=_positive_int, default=100, help="episodes per seed (default 100)"
     )
-    e.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
+    e.add_argument(
+        "--seed",
+        type=int,
+        default=12345,
+        help="seed of the evaluation episodes (every run folder sees the same episodes)",
+    )
     e.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = sub.add_parser("plot", help="plot every configuration found under a folder")
@@ -138,6 +158,37 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="runs/demo")
     d.add_argument("--seeds", default="0-9")
     _add_executor_arguments(d)
+
+    r = sub.add_parser(
+        "reproduce",
+        help="reproduce a figure of the paper (see `htspg list`), or all of them",
+        description="Train every configuration of a figure on the reported seeds (tuned "
+        "hyperparameters from src/htspg/experiments/tuned/ applied, the same environment-step "
+        "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
+        "results.json. Finished runs are reused and interrupted ones resume.",
+    )
+    r.add_argument("figure", help="parametrization, sparse-1d, demo or all")
+    r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
+    r.add_argument("--quick", action="store_true", help="a quarter of the step budget")
+    r.add_argument("--out", default="runs/reproduce", help="output folder")
+    r.add_argument(
+        "--seeds-per-job",
+        type=_positive_int,
+        default=5,
+        help="seeds a job trains together (default 5: batched, yet work for 2 workers)",
+    )
+    _add_executor_arguments(r)
+
+    tn = sub.add_parser(
+        "tune",
+        help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
+        description="Run every entry's six candidate settings on tuning seeds 100-104 with a "
+        "quarter of the figure's budget and store the winners in "
+        "src/htspg/experiments/tuned/<figure>.json.",
+    )
+    tn.add_argument("figure", help="parametrization or sparse-1d")
+    tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
+    _add_executor_arguments(tn)
 
     s = sub.add_parser(
         "sweep",
@@ -186,6 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "plot": _plot,
             "list": _list,
             "demo": _demo,
+            "reproduce": _reproduce,
+            "tune": _tune,
             "sweep": _sweep,
         }[args.command](args)
     except HtspgError as exc:
@@ -229,6 +282,8 @@ def _train(args: argparse.Namespace) -> int:
         initial_batch_size=args.initial_batch_size,
         horizon=args.horizon,
         weight_clip=args.weight_clip,
+        eval_every_steps=args.eval_every_steps,
+        tag=args.tag,
     )
     result = train(config, args.out, restart=args.restart)
     if args.json:
@@ -271,11 +326,11 @@ def _list(args: argparse.Namespace) -> int:
     from htspg.algorithms import ALGORITHMS
     from htspg.distributions import family_names
     from htspg.envs import ENV_IDS
-    from htspg.experiments.figures import FIGURES
+    from htspg.experiments.catalog import figure_descriptions
 
-    print("figures:")
-    for name, fig in FIGURES.items():
-        print(f"  {name:<22} {fig.description}")
+    print("figures (htspg reproduce NAME [--quick], or all):")
+    for name, description in figure_descriptions().items():
+        print(f"  {name:<22} {description}")
     print("tasks:")
     for name, env_id in ENV_IDS.items():
         print(f"  {name:<22} {env_id}")
@@ -285,17 +340,61 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from htspg.experiments.catalog import figure
     from htspg.experiments.config import parse_seeds
     from htspg.experiments.executors import make_executor
-    from htspg.experiments.figures import FIGURES, run_figure
+    from htspg.experiments.figures import run_figure
 
     out = Path(args.out)
     executor = make_executor(args.executor, args.workers, args.address)
-    run_figure(FIGURES["demo"], out, seeds=parse_seeds(args.seeds), executor=executor)
+    run_figure(figure("demo"), out, seeds=parse_seeds(args.seeds), executor=executor)
     print(
         f"wrote {out / 'demo.png'}, {out / 'demo.md'} and {out / 'results.json'}", file=sys.stderr
     )
     print((out / "demo.md").read_text())
+    return 0
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    from htspg.experiments.config import parse_seeds
+
+    if text.isdigit():
+        if int(text) < 1:
+            raise HtspgError(f"--seeds {text} must be at least 1")
+        return tuple(range(int(text)))
+    return parse_seeds(text)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from htspg.experiments import catalog
+    from htspg.experiments.executors import make_executor
+    from htspg.experiments.figures import run_figure
+
+    names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
+    figures = [catalog.figure(name, quick=args.quick) for name in names]
+    executor = make_executor(args.executor, args.workers, args.address)
+    seeds = _seed_list(args.seeds)
+    if len(seeds) < 10:
+        print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
+    for fig in figures:
+        if not catalog.load_tuned(fig.name) and fig.name != "demo":
+            print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
+        out = Path(args.out) / fig.name
+        run_figure(fig, out, seeds=seeds, executor=executor, seeds_per_job=args.seeds_per_job)
+        print(f"wrote {out / (fig.name + '.png')} and {out / (fig.name + '.md')}", file=sys.stderr)
+        print((out / f"{fig.name}.md").read_text())
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from htspg.experiments.executors import make_executor
+    from htspg.experiments.tuning import tune
+
+    executor = make_executor(args.executor, args.workers, args.address)
+    command = "htspg tune " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""
+    record = tune(args.figure, Path(args.out) / args.figure, executor=executor, command=command)
+    for key, entry in record["entries"].items():
+        print(f"{key}: {entry['chosen']}", file=sys.stderr)
     return 0
 
 

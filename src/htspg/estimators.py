@@ -105,4 +105,3 @@ def off_policy_gpomdp_gradient(
     trajectories, through per-step importance weights ``w_h``."""
     weighted = weights * gamma ** batch.t.astype(np.float64) * batch.reward
     return score_weighted_sum(policy, theta, batch, batch.suffix_sums(weighted))
-

@@ -28,12 +28,17 @@ SUCCESS_LABELS = {
 
 
 def plot_learning_curves(
-    panels: dict[str, list[SeedCurves]], path: Path, statistic: str = "mean"
+    panels: dict[str, list[SeedCurves]],
+    path: Path,
+    statistic: str = "mean",
+    envs: dict[str, str] | None = None,
 ) -> None:
-    """One column per task: success rate (top) and return (bottom) against environment steps.
+    """One column per panel: success rate (top) and return (bottom) against environment steps.
 
     Lines are the ``statistic`` ("mean" or "iqm") over seeds, bands its 95% bootstrap interval.
+    Panels are keyed by task name or by a title; ``envs`` maps a title to its task.
     """
+    envs = envs or {}
     n = len(panels)
     fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 6.4), squeeze=False, constrained_layout=True)
     for col, (task, curves_list) in enumerate(panels.items()):
@@ -45,7 +50,7 @@ def plot_learning_curves(
                 ax.fill_between(curves.steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
         top, bottom = axes[0, col], axes[1, col]
         top.set_title(TASK_TITLES.get(task, task))
-        top.set_ylabel(SUCCESS_LABELS.get(task, "success rate"))
+        top.set_ylabel(SUCCESS_LABELS.get(envs.get(task, task), "success rate"))
         top.set_ylim(-0.03, 1.03)
         bottom.set_ylabel("evaluation episode return")
         for ax in (top, bottom):
@@ -65,26 +70,43 @@ def _fmt_ci(point: float, lo: float, hi: float, digits: int = 2) -> str:
     return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
-def results_table(panels: dict[str, list[SeedCurves]], threshold: float = 0.9) -> str:
-    """A markdown table: final success and return with 95% CIs, steps to threshold, wall time."""
+def results_table(
+    panels: dict[str, list[SeedCurves]], threshold: float = 0.9, envs: dict[str, str] | None = None
+) -> str:
+    """A markdown table: final success and return with 95% CIs, steps to threshold, wall time.
+
+    Where a task has a trap (PMC's 10 goal), a column gives the final rate of falling into it.
+    """
+    envs = envs or {}
+    trapped = any("final_near_goal_rate" in c.summaries[0] for cs in panels.values() for c in cs)
     lines = [
-        "| task | configuration | seeds | final success rate [95% CI] | final return [95% CI] "
-        f"| seeds reaching {threshold:g} | median steps to {threshold:g} "
-        "| env steps / seed | wall s / run |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | configuration | seeds | final success rate [95% CI] "
+        + ("| final trapped rate (10 goal) [95% CI] " if trapped else "")
+        + f"| final return [95% CI] | seeds reaching {threshold:g} | median steps to "
+        f"{threshold:g} | env steps / seed | wall s / run |",
+        "|---|---|---|---|" + ("---|" if trapped else "") + "---|---|---|---|---|",
     ]
     for task, curves_list in panels.items():
+        title = TASK_TITLES.get(task, task)
         for c in curves_list:
             succ = np.array([s["final_success_rate"] for s in c.summaries])
             ret = np.array([s["final_mean_return"] for s in c.summaries])
+            trap = ""
+            if trapped:
+                rates = [s.get("final_near_goal_rate") for s in c.summaries]
+                trap = (
+                    f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(np.array(rates))))} "
+                    if None not in rates
+                    else "| – "
+                )
             reach = steps_to_threshold(c, threshold)
             reached = np.isfinite(reach)
             median = f"{np.median(reach[reached]):.3g}" if reached.any() else "never"
             steps = np.mean([s["env_steps"] for s in c.summaries])
             wall = max(s["wall_s"] for s in c.summaries)
             lines.append(
-                f"| {TASK_TITLES.get(task, task)} | {c.label} | {len(succ)} "
-                f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(succ)))} "
+                f"| {title} | {c.label} | {len(succ)} "
+                f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(succ)))} {trap}"
                 f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(ret)), digits=1)} "
                 f"| {reached.sum()}/{len(reach)} | {median} | {steps:.3g} | {wall:.1f} |"
             )

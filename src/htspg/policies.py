@@ -139,8 +139,8 @@ class MLPLocation(Location):
         return out.index_copy(0, rows, values)
 
     def numpy_location(self, theta: Array) -> NumpyLocation:
-        """The networks in numpy, weights unpacked once. Rows must come sorted by seed, as
-        the rollout's do; each seed's rows go through its own network as one block."""
+        """The networks in numpy, weights unpacked once. Each seed's rows go through its own
+        network as one block; rows sorted by seed (the rollout's) need no reordering."""
         nets = []
         for flat in theta:
             layers, offset = [], 0
@@ -161,6 +161,11 @@ class MLPLocation(Location):
 
         def location(obs: Array, seed: IntArray) -> Array:
             out = np.empty((len(obs), self.act_dim))
+            if len(seed) > 1 and (seed[1:] < seed[:-1]).any():
+                # Rows not sorted by seed (not the rollout's case): sort, evaluate, put back.
+                order = np.argsort(seed, kind="stable")
+                out[order] = location(obs[order], seed[order])
+                return out
             bounds = np.searchsorted(seed, np.arange(len(nets) + 1))
             for s in range(len(nets)):
                 lo, hi = bounds[s], bounds[s + 1]

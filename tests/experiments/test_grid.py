@@ -76,22 +76,30 @@ def test_hyperparameter_product_gets_one_folder_per_point(tmp_path: Path) -> Non
         (2e-5, 0.2),
         (2e-5, 0.5),
     ]
-    assert jobs[0].out == tmp_path / "lr=1e-05,beta=0.2"
-    assert jobs[0].tag == "lr=1e-05,beta=0.2" and "[lr=1e-05,beta=0.2]" in jobs[0].label
-    assert len({j.out for j in jobs}) == 4
+    assert all(j.out == tmp_path for j in jobs)
+    assert jobs[0].config.tag == "lr=1e-05_beta=0.2"
+    assert jobs[0].label == "mario htspg-cauchy-lr=1e-05_beta=0.2 seeds 0-3"
+    assert (
+        jobs[0].seed_dirs()[0] == tmp_path / "mario" / "htspg-cauchy-lr=1e-05_beta=0.2" / "seed_0"
+    )
+    assert len({j.seed_dirs()[0] for j in jobs}) == 4
+    # a common tag prefixes the points' own
+    tagged = _grid(hyperparameters={"lr": [1e-5, 2e-5]}, common={**TINY, "tag": "v2"})
+    assert tagged.expand(tmp_path)[1].config.tag == "v2-lr=2e-05"
 
 
 def test_tagged_points_and_collisions(tmp_path: Path) -> None:
     jobs = _grid(hyperparameters=[{"tag": "ablation", "independent_batches": True}]).expand(
         tmp_path
     )
-    assert jobs[0].out == tmp_path / "ablation" and jobs[0].config.independent_batches
+    assert jobs[0].config.tag == "ablation" and jobs[0].config.independent_batches
+    assert jobs[0].seed_dirs()[0].parent.name == "htspg-cauchy-ablation"
     with pytest.raises(HtspgError, match="both write"):
-        _grid(hyperparameters=[{"tag": "x", "lr": 1e-5}, {"tag": "x", "lr": 2e-5}]).expand(
-            tmp_path
-        )
-    assert point_tag({"hidden": [32, 32], "location": "mlp"}) == "hidden=32x32,location=mlp"
-    assert point_tag({"tag": "a b/c"}) == "a_b_c"
+        _grid(hyperparameters=[{"tag": "x", "lr": 1e-5}, {"tag": "x", "lr": 2e-5}]).expand(tmp_path)
+    with pytest.raises(HtspgError, match="may hold only"):
+        _grid(hyperparameters=[{"tag": "a b"}]).expand(tmp_path)
+    assert point_tag({"hidden": [32, 32], "location": "mlp"}) == "hidden=32x32_location=mlp"
+    assert point_tag({"sigma": "0.5 (wide)"}) == "sigma=0.5__wide_"
 
 
 def test_json_round_trip_and_example_file(tmp_path: Path) -> None:

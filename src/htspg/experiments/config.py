@@ -41,6 +41,8 @@ class TrainConfig:
         shape: shape β of the generalized Gaussian family (β < 2: heavier than Gaussian).
         independent_batches: HT-SPG draws the batch at θ_{k-1} independently (ablation).
         eval_every: evaluate the policy every this many iterations (and after the last).
+        eval_every_steps: if > 0, evaluate instead whenever a seed's simulated steps cross a
+            multiple of this (and after the last iteration).
         eval_episodes: fixed-length evaluation episodes per seed at each evaluation.
         final_eval_episodes: evaluation episodes per seed for the final policy.
         checkpoint_every: checkpoint every this many iterations; 0 means every 30 s of work.
@@ -48,6 +50,7 @@ class TrainConfig:
         initial_batch_size: STORM-PG's initial batch S0 (0: 4 × batch_size).
         horizon: STORM-PG's fixed GPOMDP horizon H (0: round(E[T]) = 198 at γ = 0.99).
         weight_clip: STORM-PG's cap on importance weights (0: no clipping).
+        tag: a name for a variant, appended to the run folder (``<algo>-<policy>-<tag>``).
         max_env_steps: stop a seed at the first iteration that brings its simulated
             environment steps to at least this many (0: no step budget, only ``iterations``).
     """
@@ -69,6 +72,7 @@ class TrainConfig:
     shape: float = 1.5
     independent_batches: bool = False
     eval_every: int = 10
+    eval_every_steps: int = 0
     eval_episodes: int = 20
     final_eval_episodes: int = 100
     checkpoint_every: int = 0
@@ -77,6 +81,7 @@ class TrainConfig:
     horizon: int = 0
     weight_clip: float = 0.0
     max_env_steps: int = 0
+    tag: str = ""
 
     def validate(self) -> TrainConfig:
         """Check every value; raise :class:`HtspgError` naming the first bad one."""
@@ -98,11 +103,17 @@ class TrainConfig:
             "final_eval_episodes",
         ):
             value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
+            if isinstance(value, bool) or not (isinstance(value, int) and value >= 1):
                 raise HtspgError(f"{name}={value} must be an integer >= 1")
-        for name in ("checkpoint_every", "max_env_steps", "initial_batch_size", "horizon"):
+        for name in (
+            "checkpoint_every",
+            "max_env_steps",
+            "initial_batch_size",
+            "horizon",
+            "eval_every_steps",
+        ):
             value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 0):
+            if isinstance(value, bool) or not (isinstance(value, int) and value >= 0):
                 raise HtspgError(f"{name}={value} must be an integer >= 0")
         _positive("lr", self.lr)
         _positive("sigma", self.sigma)
@@ -116,6 +127,8 @@ class TrainConfig:
             raise HtspgError(f"alpha={self.alpha} must lie in [0, 1]")
         if not (math.isfinite(self.weight_clip) and self.weight_clip >= 0):
             raise HtspgError(f"weight_clip={self.weight_clip} must be >= 0 (0: no clipping)")
+        if not re.fullmatch(r"[A-Za-z0-9_.=+-]*", self.tag):
+            raise HtspgError(f"tag {self.tag!r} may hold only letters, digits and _.=+-")
         if any(h < 1 for h in self.hidden):
             raise HtspgError(f"hidden={list(self.hidden)} must be positive layer sizes")
         return self

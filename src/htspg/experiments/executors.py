@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar, TextIO
 
 from htspg.errors import HtspgError, choice_error
@@ -98,7 +98,7 @@ class JobResult:
             "env": self.job.config.env,
             "algo": self.job.config.algo,
             "policy": self.job.config.policy,
-            "tag": self.job.tag,
+            "tag": self.job.config.tag,
             "seeds": list(self.job.config.seeds),
             "status": self.status,
             "wall_s": self.wall_s,
@@ -108,11 +108,21 @@ class JobResult:
 
 
 class Reporter:
-    """One stderr line per finished job: ``[3/8] done   mario htspg-cauchy seeds 0-4 (2.1 s)``."""
+    """One stderr line per finished job: ``[3/8] done    mario htspg-cauchy seeds 0-4 (2.1 s)``."""
 
     def __init__(self, total: int, enabled: bool, stream: TextIO | None = None) -> None:
         self.total, self.count, self.enabled = total, 0, enabled
         self.stream = stream or sys.stderr
+
+    def skipped(self, count: int) -> None:
+        """Count the jobs found finished, in one line."""
+        self.count += count
+        if self.enabled and count:
+            print(
+                f"[{self.count}/{self.total}] {count} job(s) already finished, skipped",
+                file=self.stream,
+                flush=True,
+            )
 
     def __call__(self, result: JobResult) -> None:
         """Count ``result`` and print its line."""
@@ -120,8 +130,7 @@ class Reporter:
         if not self.enabled:
             return
         line = f"[{self.count}/{self.total}] {result.status:<7} {result.job.label}"
-        if result.status != "skipped":
-            line += f" ({result.wall_s:.1f} s)"
+        line += f" ({result.wall_s:.1f} s)"
         if result.error:
             line += f": {result.error.strip().splitlines()[-1]}"
         print(line, file=self.stream, flush=True)
@@ -148,9 +157,9 @@ class Executor(ABC):
         for i, job in enumerate(jobs):
             if job.finished():
                 results[i] = JobResult(job, "skipped", job.load_result())
-                report(results[i])
             else:
                 todo.append((i, job))
+        report.skipped(len(jobs) - len(todo))
         if todo:
             for i, result in self._execute(todo, report, progress).items():
                 results[i] = result
@@ -213,7 +222,7 @@ class ProcessExecutor(Executor):
     name = "process"
 
     def __init__(self, workers: int | None = None, max_retries: int = DEFAULT_RETRIES) -> None:
-        self.workers = workers or _cpu_count()
+        self.workers = _cpu_count() if workers is None else workers
         if self.workers < 1:
             raise HtspgError(f"workers={self.workers} must be >= 1")
         self.max_retries = max_retries
@@ -245,9 +254,9 @@ class ProcessExecutor(Executor):
                             out[i] = JobResult.from_data(pending.pop(i), data)
                             report(out[i])
                     except BaseException:
-                        pool.shutdown(wait=False, cancel_futures=True)
+                        _terminate(pool)
                         raise
-                if not pending:
+                if not pending or attempt == self.max_retries:
                     break
                 if progress:
                     print(
@@ -262,6 +271,14 @@ class ProcessExecutor(Executor):
             )
             report(out[i])
         return out
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now (on Ctrl-C): cancel queued jobs, kill running ones (they checkpoint)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    processes = getattr(pool, "_processes", None) or {}
+    for process in list(processes.values()):
+        process.terminate()
 
 
 def _cpu_count() -> int:
@@ -320,19 +337,31 @@ class RayExecutor(Executor):
         if started_here:
             options: dict[str, Any] = {"runtime_env": runtime_env, "log_to_driver": progress}
             if self.address is None:
-                options.update(num_cpus=self.num_cpus, include_dashboard=False)
+                # "local": a new instance even when RAY_ADDRESS or a `ray start` is around
+                options.update(address="local", num_cpus=self.num_cpus, include_dashboard=False)
+            else:
+                options.update(address=self.address)
             try:
-                ray.init(address=self.address, **options)
+                ray.init(**options)
             except (ConnectionError, ValueError, RuntimeError) as exc:
+                where = self.address or "a new local instance"
                 raise HtspgError(
-                    f"cannot connect to Ray at {self.address or 'a new local instance'}: {exc}"
+                    f"cannot start or reach Ray at {where}: {exc}; for a cluster, run "
+                    "`ray start --head` on its head and pass --address HEAD:6379"
                 ) from exc
+        waiting: list[Any] = []
         try:
             task = ray.remote(num_cpus=1, max_retries=self.max_retries, runtime_env=runtime_env)(
                 _ray_task
             )
-            # the task name (also the worker's process title, ray::NAME) is the job's label
-            refs = {task.options(name=f"htspg {job.label}").remote(job): i for i, job in todo}
+            # the task name (also the worker's process title, ray::NAME) is the job's label;
+            # workers may run elsewhere and in another folder, so they get absolute paths
+            refs = {
+                task.options(name=f"htspg {job.label}").remote(
+                    replace(job, out=job.out.resolve())
+                ): i
+                for i, job in todo
+            }
             jobs = dict(todo)
             out: dict[int, JobResult] = {}
             waiting = list(refs)
@@ -348,6 +377,10 @@ class RayExecutor(Executor):
                     out[i] = JobResult.from_data(jobs[i], data)
                     report(out[i])
             return out
+        except BaseException:
+            for ref in waiting:
+                ray.cancel(ref, force=True)
+            raise
         finally:
             if started_here:
                 ray.shutdown()

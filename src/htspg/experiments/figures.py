@@ -1,5 +1,6 @@
-"""Figure definitions: which tasks × algorithms × policies × seeds make a figure, and running
-them into run folders, a PNG, a markdown table and ``results.json``."""
+"""Figures as data — which tasks × algorithms × policies × seeds make one — and running them
+into run folders, a PNG, a markdown table and ``results.json``. The paper's figures are
+defined in :mod:`htspg.experiments.catalog`."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from htspg.experiments.grid import Job, split_jobs
 from htspg.experiments.store import run_dir, write_json
 from htspg.plots import plot_learning_curves, results_table, write_table
 
-ALGO_LABELS = {"htspg": "HT-SPG", "rpg": "RPG", "momentum": "Momentum"}
+ALGO_LABELS = {"htspg": "HT-SPG", "rpg": "RPG", "momentum": "Momentum", "storm-pg": "STORM-PG"}
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class Entry:
     policy: str
     overrides: dict[str, Any] = field(default_factory=dict)
     label: str = ""
+    panel: str = ""  # the panel the curve goes into; default the task's
 
     def display(self) -> str:
         """The legend label, e.g. ``HT-SPG (Cauchy)``."""
@@ -44,20 +46,6 @@ class Figure:
     entries: tuple[Entry, ...]
     seeds: tuple[int, ...] = tuple(range(10))
     threshold: float = 0.9
-
-
-FIGURES: dict[str, Figure] = {
-    "demo": Figure(
-        "demo",
-        "HT-SPG (Cauchy) vs RPG (Gaussian) on 1D Mario and Pathological Mountain Car, 10 seeds",
-        (
-            Entry("mario", "htspg", "cauchy"),
-            Entry("mario", "rpg", "gaussian"),
-            Entry("pmc", "htspg", "cauchy"),
-            Entry("pmc", "rpg", "gaussian"),
-        ),
-    ),
-}
 
 
 def figure_jobs(
@@ -82,16 +70,17 @@ def run_figure(
     seeds: tuple[int, ...] | None = None,
     progress: bool = True,
     executor: Executor | None = None,
+    seeds_per_job: int | None = None,
 ) -> dict[str, Any]:
     """Train every entry (resuming finished or interrupted runs), then plot and tabulate.
 
-    ``executor`` runs the jobs (default: in this process); a parallel one gets one job per
-    seed so that it has work for every worker.
+    ``executor`` runs the jobs (default: in this process). A job trains ``seeds_per_job``
+    seeds together (default: all of them in process, one per job for a parallel executor).
     """
     out = Path(out)
     seeds = seeds or figure.seeds
     executor = executor or InProcessExecutor()
-    per_job = None if isinstance(executor, InProcessExecutor) else 1
+    per_job = seeds_per_job or (None if isinstance(executor, InProcessExecutor) else 1)
     results = executor.run(figure_jobs(figure, out, seeds, per_job), progress=progress)
     failed = [r for r in results if r.status == "failed"]
     if failed:
@@ -105,6 +94,7 @@ def run_figure(
 def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[str, Any]:
     """Aggregate the run folders of a figure into its PNG, table and ``results.json``."""
     panels: dict[str, list] = {}
+    panel_envs: dict[str, str] = {}
     results: dict[str, Any] = {
         "figure": figure.name,
         "description": figure.description,
@@ -112,30 +102,45 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     }
     for entry in figure.entries:
         config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
-        folder = run_dir(out / "runs", config.env, config.algo, config.policy, seeds[0]).parent
+        folder = run_dir(
+            out / "runs", config.env, config.algo, config.policy, seeds[0], config.tag
+        ).parent
         curves = load_curves(folder, entry.display())
-        panels.setdefault(config.env, []).append(curves)
-        succ = np.array([s["final_success_rate"] for s in curves.summaries])
-        point, lo, hi = bootstrap_ci(succ)
+        panel = entry.panel or config.env
+        panels.setdefault(panel, []).append(curves)
+        panel_envs[panel] = config.env
         reach = steps_to_threshold(curves, figure.threshold)
+        finals = {
+            key: _mean_ci([s[key] for s in curves.summaries])
+            for key in curves.summaries[0]
+            if key.startswith("final_") and key.endswith(("_rate", "_return"))
+        }
         results["entries"].append(
             {
                 "env": config.env,
+                "panel": panel,
                 "label": entry.display(),
                 "config": config.to_json(),
-                "final_success_rate": {"mean": float(point), "ci95": [float(lo), float(hi)]},
+                **finals,
                 "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
                 "threshold": figure.threshold,
+                "env_steps_per_seed": _mean_ci([s["env_steps"] for s in curves.summaries]),
+                "wall_s_max": max(s["wall_s"] for s in curves.summaries),
                 "seeds": curves.summaries,
             }
         )
-    plot_learning_curves(panels, out / f"{figure.name}.png")
+    plot_learning_curves(panels, out / f"{figure.name}.png", envs=panel_envs)
     write_table(
         out / f"{figure.name}.md",
         figure.description,
-        results_table(panels, figure.threshold),
+        results_table(panels, figure.threshold, envs=panel_envs),
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
         "policy; means over seeds with 95% percentile-bootstrap intervals.\n",
     )
     write_json(out / "results.json", results)
     return results
+
+
+def _mean_ci(values: list[float]) -> dict[str, Any]:
+    point, lo, hi = bootstrap_ci(np.asarray(values, dtype=np.float64))
+    return {"mean": float(point), "ci95": [float(lo), float(hi)]}

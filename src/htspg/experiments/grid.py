@@ -21,9 +21,10 @@ A grid in JSON (``htspg sweep grid.json``)::
       "out": "runs/small"
     }
 
-``hyperparameters`` is a list of override dicts, or a dict of lists whose product is taken;
-with more than one point each point's runs go under ``OUT/<tag>/`` (the tag names the values,
-or is the point's ``"tag"`` entry). ``common`` overrides apply to every job.
+``hyperparameters`` is a list of override dicts, or a dict of lists whose product is taken.
+With more than one point, each point gets the config ``tag`` that names its values (or its own
+``"tag"`` entry), so its runs go to ``OUT/<env>/<algo>-<policy>-<tag>/``. ``common`` overrides
+apply to every job; a point's own values win.
 """
 
 from __future__ import annotations
@@ -78,19 +79,18 @@ class Job:
 
     config: TrainConfig
     out: Path
-    tag: str = ""
 
     @property
     def label(self) -> str:
-        """A short name for logs and tables, e.g. ``mario htspg-cauchy [lr=2e-05] seeds 0-4``."""
+        """A short name for logs and tables, e.g. ``mario htspg-cauchy-lr=2e-05 seeds 0-4``."""
         c = self.config
-        tag = f" [{self.tag}]" if self.tag else ""
+        tag = f"-{c.tag}" if c.tag else ""
         return f"{c.env} {c.algo}-{c.policy}{tag} seeds {format_seeds(c.seeds)}"
 
     def seed_dirs(self) -> list[Path]:
         """The run folder of each seed, in seed order."""
         c = self.config
-        return [run_dir(self.out, c.env, c.algo, c.policy, seed) for seed in c.seeds]
+        return [run_dir(self.out, c.env, c.algo, c.policy, seed, c.tag) for seed in c.seeds]
 
     def finished(self) -> bool:
         """Every seed has a ``summary.json`` for this budget, written by this configuration.
@@ -142,16 +142,14 @@ class Job:
         }
 
 
-def split_jobs(
-    config: TrainConfig, out: Path | str, seeds_per_job: int | None = None, tag: str = ""
-) -> list[Job]:
+def split_jobs(config: TrainConfig, out: Path | str, seeds_per_job: int | None = None) -> list[Job]:
     """One job per chunk of ``seeds_per_job`` consecutive seeds of ``config`` (all when None)."""
     if seeds_per_job is not None and not (isinstance(seeds_per_job, int) and seeds_per_job >= 1):
         raise HtspgError(f"seeds_per_job={seeds_per_job} must be an integer >= 1")
     size = seeds_per_job or len(config.seeds)
     seeds = config.seeds
     return [
-        Job(replace(config, seeds=seeds[i : i + size]), Path(out), tag)
+        Job(replace(config, seeds=seeds[i : i + size]), Path(out))
         for i in range(0, len(seeds), size)
     ]
 
@@ -217,12 +215,11 @@ def _points(value: Any) -> tuple[dict[str, Any], ...]:
 
 
 def point_tag(point: Mapping[str, Any]) -> str:
-    """The folder name of a hyperparameter point: its ``tag`` entry, or ``key=value,...``."""
+    """The config tag of a hyperparameter point: its ``tag`` entry, or ``key=value_...``."""
     if "tag" in point:
-        tag = str(point["tag"])
-    else:
-        tag = ",".join(f"{k}={_value_text(v)}" for k, v in point.items()) or "default"
-    return re.sub(r"[^A-Za-z0-9._=+,-]", "_", tag)
+        return str(point["tag"])
+    tag = "_".join(f"{k}={_value_text(v)}" for k, v in point.items()) or "default"
+    return re.sub(r"[^A-Za-z0-9_.=+-]", "_", tag)
 
 
 def _value_text(value: Any) -> str:
@@ -241,7 +238,8 @@ class Grid:
         policies: policy family names.
         seeds: the seeds every configuration is trained on.
         hyperparameters: override dicts, one per point of the sweep; a point may carry a
-            ``tag`` naming its folder.
+            ``tag`` naming its folder (by default a point's tag names its values when the
+            grid has several points).
         common: overrides applied to every configuration (a point's own values win).
         seeds_per_job: seeds a job trains together; None puts all of a configuration's seeds
             in one job (they step together, which is fastest), 1 gives one job per seed (the
@@ -316,19 +314,20 @@ class Grid:
         Every configuration is validated here, so a bad value fails before anything runs.
         """
         root = Path(self.out if out is None else out)
-        tagged = len(self.hyperparameters) > 1 or any("tag" in p for p in self.hyperparameters)
+        several = len(self.hyperparameters) > 1
         jobs: list[Job] = []
         for env, algo, policy, point in itertools.product(
             self.envs, self.algos, self.policies, self.hyperparameters
         ):
-            tag = point_tag(point) if tagged else ""
-            values = {**self.common, **{k: v for k, v in point.items() if k != "tag"}}
+            values = {**self.common, **point}
+            if several and "tag" not in point:
+                values["tag"] = "-".join(t for t in (self.common.get("tag"), point_tag(point)) if t)
             try:
                 config = make_config(env, algo, policy, seeds=self.seeds, **values)
             except HtspgError as exc:
-                where = f"{env} {algo}-{policy}" + (f" [{tag}]" if tag else "")
-                raise HtspgError(f"grid {self.name!r}, {where}: {exc}") from exc
-            jobs.extend(split_jobs(config, root / tag if tag else root, self.seeds_per_job, tag))
+                tag = f"-{values['tag']}" if values.get("tag") else ""
+                raise HtspgError(f"grid {self.name!r}, {env} {algo}-{policy}{tag}: {exc}") from exc
+            jobs.extend(split_jobs(config, root, self.seeds_per_job))
         check_disjoint(jobs)
         return jobs
 

@@ -9,6 +9,7 @@ resumed as separate groups.
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 from collections.abc import Callable
@@ -121,7 +122,7 @@ class SeedRun:
         cls, config: TrainConfig, comp: Components, out: Path, seed: int, restart: bool
     ) -> SeedRun:
         """Start a seed afresh, or resume it from its checkpoint, or load it when finished."""
-        folder = run_dir(out, comp.task.name, config.algo, config.policy, seed)
+        folder = run_dir(out, comp.task.name, config.algo, config.policy, seed, config.tag)
         streams = np.random.SeedSequence(seed).spawn(len(STREAMS))
         ckpt = folder / CHECKPOINT_NAME
         if restart or not ckpt.exists():
@@ -357,7 +358,17 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
             run.rows.append(row)
             run.state = {key: value[i] for key, value in state.items()}
         done = np.array([_finished(config, r) for r in members])
-        evaluated = np.flatnonzero(done | (k % config.eval_every == 0))
+        if config.eval_every_steps:
+            before = [r.env_steps - int(n) for r, n in zip(members, stats.env_steps, strict=True)]
+            due_eval = np.array(
+                [
+                    r.env_steps // config.eval_every_steps > b // config.eval_every_steps
+                    for r, b in zip(members, before, strict=True)
+                ]
+            )
+        else:
+            due_eval = np.full(len(members), k % config.eval_every == 0)
+        evaluated = np.flatnonzero(done | due_eval)
         if evaluated.size:
             ev = evaluate(
                 task,
@@ -393,9 +404,10 @@ def _finalize(
     """Evaluate the final policies of ``runs`` on fresh episodes; write their summaries."""
     task = comp.task
     theta = np.stack([r.state["theta"] for r in runs])
-    final = evaluate(
-        task, comp.policy, theta, [r.rngs["final"] for r in runs], config.final_eval_episodes
-    )
+    # Copies: the checkpoint keeps the final stream unused, so a run extended to a larger
+    # budget evaluates its final policy on the same episodes an uninterrupted run would.
+    final_rngs = [copy.deepcopy(r.rngs["final"]) for r in runs]
+    final = evaluate(task, comp.policy, theta, final_rngs, config.final_eval_episodes)
     for i, run in enumerate(runs):
         run.summary = {
             "seed": run.seed,

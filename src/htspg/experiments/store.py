@@ -25,9 +25,10 @@ CHECKPOINT_FORMAT = 1
 CHECKPOINT_NAME = "checkpoint.npz"
 
 
-def run_dir(out: Path, env: str, algo: str, policy: str, seed: int) -> Path:
-    """The folder of one seed's run."""
-    return Path(out) / env / f"{algo}-{policy}" / f"seed_{seed}"
+def run_dir(out: Path, env: str, algo: str, policy: str, seed: int, tag: str = "") -> Path:
+    """The folder of one seed's run: ``OUT/<env>/<algo>-<policy>[-<tag>]/seed_<k>``."""
+    name = f"{algo}-{policy}" + (f"-{tag}" if tag else "")
+    return Path(out) / env / name / f"seed_{seed}"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

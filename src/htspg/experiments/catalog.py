@@ -1,0 +1,159 @@
+"""The paper's figures as runnable definitions (``htspg reproduce NAME``), their tuning grids,
+and the tuned hyperparameters stored beside them in ``tuned/<figure>.json``.
+
+Every entry of a figure gets the same environment-step budget per seed (``max_env_steps``)
+and the same tuning budget: six candidate settings of its step size (and β or α where it has
+one), scored on tuning seeds 100–104, which are never reported.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from htspg.distributions import family_names
+from htspg.experiments.config import defaults_for
+from htspg.experiments.figures import Entry, Figure
+
+TUNED_DIR = Path(__file__).parent / "tuned"
+TUNING_SEEDS = tuple(range(100, 105))
+REPORT_SEEDS = tuple(range(10))
+#: environment steps simulated per seed (all batches), the same for every entry of a panel
+BUDGETS = {"mario": 1_000_000, "pmc": 1_000_000, "pendulum": 1_000_000}
+QUICK_FACTOR = 0.25
+EVALUATIONS_PER_RUN = 40
+SIGMAS = (0.01, 0.05, 0.1)
+FAMILY_LABELS = {
+    "gaussian": "Gaussian",
+    "cauchy": "Cauchy",
+    "laplace": "Laplace",
+    "student-t": "Student-t (ν=2)",
+    "logistic": "Logistic",
+    "gen-gaussian": "Gen. Gaussian (β=1.5)",
+    "gumbel": "Gumbel",
+}
+
+
+def budget_overrides(env: str, quick: bool) -> dict[str, Any]:
+    """The step budget of a task, an iteration cap it never reaches, evaluations spaced by steps."""
+    steps = int(BUDGETS[env] * (QUICK_FACTOR if quick else 1.0))
+    return {
+        "max_env_steps": steps,
+        "iterations": 1_000_000,
+        "eval_every_steps": steps // EVALUATIONS_PER_RUN,
+    }
+
+
+def entry_key(entry: Entry) -> str:
+    """A stable name for an entry: ``<env>/<algo>-<policy>[-<tag>]``."""
+    tag = entry.overrides.get("tag", "")
+    return f"{entry.env}/{entry.algo}-{entry.policy}" + (f"-{tag}" if tag else "")
+
+
+def _sparse_entries(env: str) -> list[Entry]:
+    return [
+        Entry(env, "htspg", "cauchy"),
+        Entry(env, "rpg", "gaussian"),
+        Entry(env, "rpg", "cauchy"),
+        Entry(env, "storm-pg", "gaussian", label="STORM-PG (Gaussian)"),
+        Entry(
+            env,
+            "htspg",
+            "cauchy",
+            {"independent_batches": True, "tag": "independent"},
+            label="HT-SPG (Cauchy), independent batches",
+        ),
+    ]
+
+
+def _parametrization_entries() -> list[Entry]:
+    base = defaults_for("mario", "htspg", "cauchy")
+    entries = []
+    for sigma in SIGMAS:
+        # gradients scale like 1/σ², so the step size does too
+        lr = base["lr"] * (sigma / base["sigma"]) ** 2
+        for family in family_names():
+            entries.append(
+                Entry(
+                    "mario",
+                    "htspg",
+                    family,
+                    {"sigma": sigma, "lr": lr, "tag": f"sigma{sigma:g}"},
+                    label=FAMILY_LABELS.get(family, family),
+                    panel=f"1D Mario, HT-SPG, σ = {sigma:g}",
+                )
+            )
+    return entries
+
+
+def _base_figures() -> dict[str, Figure]:
+    return {
+        "demo": Figure(
+            "demo",
+            "HT-SPG (Cauchy) vs RPG (Gaussian) on 1D Mario and Pathological Mountain Car",
+            (
+                Entry("mario", "htspg", "cauchy"),
+                Entry("mario", "rpg", "gaussian"),
+                Entry("pmc", "htspg", "cauchy"),
+                Entry("pmc", "rpg", "gaussian"),
+            ),
+        ),
+        "parametrization": Figure(
+            "parametrization",
+            "Importance of policy parametrization: HT-SPG on 1D Mario with seven families "
+            "at three scales σ",
+            tuple(_parametrization_entries()),
+        ),
+        "sparse-1d": Figure(
+            "sparse-1d",
+            "Proof of concept: HT-SPG vs RPG (Gaussian, Cauchy) and STORM-PG on the sparse 1-D "
+            "tasks, plus HT-SPG with independent batches",
+            tuple(e for env in ("mario", "pmc", "pendulum") for e in _sparse_entries(env)),
+        ),
+    }
+
+
+FIGURE_NAMES = ("parametrization", "sparse-1d")
+
+
+def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
+    """Six candidate settings for an entry: its step size, and β or α where it has one."""
+    lr = entry.overrides.get("lr") or defaults_for(entry.env, entry.algo, entry.policy)["lr"]
+    if entry.algo in ("htspg", "momentum"):
+        return [{"lr": lr * m, "beta": b} for b in (0.2, 0.5) for m in (1 / 3, 1, 3)]
+    if entry.algo == "storm-pg":
+        return [{"lr": lr * m, "alpha": a} for a in (0.5, 0.9) for m in (1 / 3, 1, 3)]
+    return [{"lr": lr * m} for m in (1 / 10, 1 / 3, 1, 3, 10, 30)]
+
+
+def load_tuned(name: str) -> dict[str, Any]:
+    """The stored tuning result of a figure (empty when it has not been tuned)."""
+    path = TUNED_DIR / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
+    """A figure with its budgets and, where stored, its tuned hyperparameters applied."""
+    from htspg.errors import choice_error
+
+    figures = _base_figures()
+    if name not in figures:
+        raise choice_error("figure", name, [*figures, "all"])
+    fig = figures[name]
+    chosen = load_tuned(name).get("entries", {}) if tuned else {}
+    entries = []
+    for e in fig.entries:
+        overrides = {**e.overrides, **budget_overrides(e.env, quick)}
+        if name == "demo":
+            overrides = dict(e.overrides)  # the demo runs the plain defaults
+        overrides.update(chosen.get(entry_key(e), {}).get("chosen", {}))
+        entries.append(replace(e, overrides=overrides))
+    suffix = " (quick: a quarter of the step budget)" if quick and name != "demo" else ""
+    return replace(fig, entries=tuple(entries), description=fig.description + suffix)
+
+
+def figure_descriptions() -> dict[str, str]:
+    """Name → one-line description, for ``htspg list``."""
+    return {name: fig.description for name, fig in _base_figures().items()}

@@ -1,0 +1,104 @@
+"""Equal-budget tuning of every entry of a figure on seeds that are never reported.
+
+Each entry gets the same number of candidates (:func:`catalog.tuning_candidates`), each run
+on the tuning seeds with a quarter of the figure's step budget; the candidate with the highest
+mean final success rate wins (ties: the higher mean final return, then the first listed).
+The result, with every candidate's score and the command that produced it, is written to
+``src/htspg/experiments/tuned/<figure>.json``, which ``htspg reproduce`` then applies.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from htspg.errors import HtspgError
+from htspg.experiments import catalog
+from htspg.experiments.config import make_config
+from htspg.experiments.executors import Executor, InProcessExecutor
+from htspg.experiments.grid import Job, split_jobs
+from htspg.experiments.store import write_json
+
+
+def tuning_jobs(
+    name: str, out: Path, seeds: tuple[int, ...]
+) -> list[tuple[str, int, dict[str, Any], Job]]:
+    """(entry key, candidate index, candidate, job) for every candidate of every entry."""
+    fig = catalog.figure(name, quick=True, tuned=False)
+    jobs = []
+    for entry in fig.entries:
+        for i, candidate in enumerate(catalog.tuning_candidates(entry)):
+            tag = "-".join(x for x in (entry.overrides.get("tag", ""), f"cand{i}") if x)
+            overrides = {**entry.overrides, **candidate, "tag": tag}
+            config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **overrides)
+            for job in split_jobs(config, out / "runs", None):
+                jobs.append((catalog.entry_key(entry), i, candidate, job))
+    return jobs
+
+
+def tune(
+    name: str,
+    out: Path | str,
+    *,
+    seeds: tuple[int, ...] = catalog.TUNING_SEEDS,
+    executor: Executor | None = None,
+    command: str = "",
+    write_to: Path | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Tune figure ``name``; write and return the chosen values with every candidate's score."""
+    if set(seeds) & set(catalog.REPORT_SEEDS):
+        raise HtspgError(
+            f"tuning seeds {list(seeds)} overlap the reported seeds {list(catalog.REPORT_SEEDS)}"
+        )
+    out = Path(out)
+    executor = executor or InProcessExecutor()
+    # one job per candidate, its tuning seeds stepped together: many jobs for every worker
+    planned = tuning_jobs(name, out, seeds)
+    results = executor.run([job for *_, job in planned], progress=progress)
+    failed = [r for r in results if r.status == "failed"]
+    if failed:
+        raise HtspgError(f"{len(failed)} tuning jobs failed; first: {failed[0].error}")
+    scores: dict[str, dict[int, dict[str, Any]]] = {}
+    for (key, index, candidate, _), res in zip(planned, results, strict=True):
+        slot = scores.setdefault(key, {}).setdefault(
+            index, {"overrides": candidate, "success": [], "return": []}
+        )
+        for s in (res.result or {})["seeds"]:
+            slot["success"].append(s["final_success_rate"])
+            slot["return"].append(s["final_mean_return"])
+    entries = {}
+    for key, by_index in scores.items():
+        candidates = []
+        for index in sorted(by_index):
+            slot = by_index[index]
+            candidates.append(
+                {
+                    "overrides": slot["overrides"],
+                    "mean_final_success_rate": float(np.mean(slot["success"])),
+                    "mean_final_return": float(np.mean(slot["return"])),
+                }
+            )
+        best = max(
+            range(len(candidates)),
+            key=lambda i: (
+                candidates[i]["mean_final_success_rate"],
+                candidates[i]["mean_final_return"],
+                -i,
+            ),
+        )
+        entries[key] = {"chosen": candidates[best]["overrides"], "candidates": candidates}
+    record = {
+        "figure": name,
+        "command": command or f"htspg tune {name}",
+        "date": dt.date.today().isoformat(),
+        "tuning_seeds": list(seeds),
+        "budget": "a quarter of the figure's environment-step budget per seed",
+        "score": "mean final success rate over the tuning seeds (ties: mean final return)",
+        "entries": entries,
+    }
+    write_json(write_to or catalog.TUNED_DIR / f"{name}.json", record)
+    return record

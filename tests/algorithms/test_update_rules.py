@@ -1,0 +1,273 @@
+"""HT-SPG, momentum and RPG: the update rules on hand-made gradients, and their iterations
+driven by a scripted sampler (state transitions, coupling, sample accounting)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from htspg.algorithms import (
+    HTSPG,
+    RPG,
+    Momentum,
+    htspg_direction,
+    make_algorithm,
+    momentum_direction,
+    rpg_update,
+)
+from htspg.algorithms.base import check_finite
+from htspg.errors import HtspgError
+from htspg.estimators import GradientEstimate
+from htspg.rollout import Batch
+
+BETA = 0.2
+# Hand-made estimates ĝ(θ_k) and ĝ(θ_{k-1}), k = 1..4 (scalars, one seed, one parameter).
+NOW = [1.0, 2.0, -1.0, 0.5]
+PREV = [0.5, 1.5, 0.0, 1.0]
+# g_k = 0.8 g_{k-1} + 0.2 ĝ_now + 0.8 (ĝ_now - ĝ_prev), g_0 = 0, worked out by hand:
+#   g1 = 0 + 0.2 + 0.4 = 0.6;  g2 = 0.48 + 0.4 + 0.4 = 1.28;
+#   g3 = 1.024 - 0.2 - 0.8 = 0.024;  g4 = 0.0192 + 0.1 - 0.4 = -0.2808
+HTSPG_G = [0.6, 1.28, 0.024, -0.2808]
+# m_k = 0.8 m_{k-1} + 0.2 ĝ_now: 0.2, 0.56, 0.248, 0.2984
+MOMENTUM_G = [0.2, 0.56, 0.248, 0.2984]
+
+finite = st.floats(-1e3, 1e3)
+
+
+def test_htspg_direction_on_a_hand_computed_sequence() -> None:
+    """Eq. 13 from g_0 = 0 reproduces g_1..g_4 worked out by hand for β = 0.2."""
+    g = np.zeros(1)
+    for now, prev, expected in zip(NOW, PREV, HTSPG_G, strict=True):
+        g = htspg_direction(g, np.array([now]), np.array([prev]), BETA)
+        assert g[0] == pytest.approx(expected, abs=1e-12)
+
+
+def test_momentum_direction_on_a_hand_computed_sequence() -> None:
+    """Eq. 11 from m_0 = 0 reproduces m_1..m_4 worked out by hand for β = 0.2."""
+    m = np.zeros(1)
+    for now, expected in zip(NOW, MOMENTUM_G, strict=True):
+        m = momentum_direction(m, np.array([now]), BETA)
+        assert m[0] == pytest.approx(expected, abs=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    arrays(np.float64, (2, 3), elements=finite),
+    arrays(np.float64, (2, 3), elements=finite),
+    st.floats(0.01, 1.0),
+)
+def test_htspg_without_difference_is_momentum(
+    g_prev: np.ndarray, grad: np.ndarray, beta: float
+) -> None:
+    """With ĝ(θ_{k-1}) = ĝ(θ_k) the correction vanishes and HT-SPG is plain momentum."""
+    np.testing.assert_allclose(
+        htspg_direction(g_prev, grad, grad, beta), momentum_direction(g_prev, grad, beta), atol=1e-9
+    )
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    arrays(np.float64, (2, 3), elements=finite),
+    arrays(np.float64, (2, 3), elements=finite),
+    arrays(np.float64, (2, 3), elements=finite),
+)
+def test_beta_one_is_plain_sgd(g_prev: np.ndarray, now: np.ndarray, prev: np.ndarray) -> None:
+    """β = 1 forgets the past: HT-SPG and momentum both step along the fresh estimate."""
+    np.testing.assert_array_equal(htspg_direction(g_prev, now, prev, 1.0), now)
+    np.testing.assert_array_equal(momentum_direction(g_prev, now, 1.0), now)
+
+
+def test_rpg_update_is_a_gradient_ascent_step() -> None:
+    """θ_{k+1} = θ_k + η ĝ."""
+    theta = np.array([[1.0, -2.0], [0.5, 0.0]])
+    grad = np.array([[10.0, 20.0], [-4.0, 1.0]])
+    np.testing.assert_allclose(rpg_update(theta, grad, 0.1), [[2.0, 0.0], [0.1, 0.1]])
+
+
+def _batch(lengths: list[int], num_seeds: int) -> Batch:
+    """A hand-made batch whose trajectories have the given lengths (reward 1 on the last step)."""
+    length = np.array(lengths, dtype=np.int64)
+    n = len(length)
+    traj = np.repeat(np.arange(n), length)
+    steps = int(length.sum())
+    reward = np.zeros(steps)
+    reward[np.cumsum(length) - 1] = 1.0
+    return Batch(
+        num_seeds=num_seeds,
+        batch_size=n // num_seeds,
+        obs=np.zeros((steps, 1)),
+        action=np.zeros((steps, 1)),
+        reward=reward,
+        t=np.concatenate([np.arange(k) for k in length]),
+        trajectory=traj,
+        seed=traj // (n // num_seeds),
+        length=length,
+        episode_return=np.ones(n),
+        terminated=np.ones(n, dtype=bool),
+        events={"coin": np.ones(n)},
+    )
+
+
+class ScriptedSampler:
+    """Stands in for :class:`~htspg.algorithms.Sampler`: hands out scripted estimates and
+    records every call, so an algorithm's use of its sampler can be checked exactly."""
+
+    def __init__(self, grads: list[np.ndarray], batches: list[Batch], batch_size: int) -> None:
+        self.grads, self.batches = list(grads), list(batches)
+        self.batch_size = batch_size
+        self.draws: list[object] = []
+        self.calls: list[tuple[np.ndarray, object]] = []
+
+    def draw(self, *args: Any, **kwargs: Any) -> object:
+        """A fresh, distinguishable stand-in for ξ."""
+        xi = object()
+        self.draws.append(xi)
+        return xi
+
+    def estimate(self, theta: np.ndarray, xi: object) -> GradientEstimate:
+        """The next scripted estimate; records θ (copied) and ξ."""
+        self.calls.append((theta.copy(), xi))
+        return GradientEstimate(self.grads.pop(0), self.batches.pop(0))
+
+
+S, B = 2, 2
+THETA0 = np.array([[1.0, 2.0], [-1.0, 0.0]])
+# Per-seed estimates (two seeds, two parameters) for calls 1..6.
+GRADS = [np.array([[k, -k], [2 * k, 0.5]], dtype=np.float64) for k in range(1, 7)]
+# Batch lengths per call: seed 0 has trajectories 0-1, seed 1 has 2-3.
+LENGTHS = [[1, 2, 3, 4], [5, 6, 7, 8], [2, 2, 1, 1], [3, 1, 4, 1], [5, 9, 2, 6], [5, 3, 5, 8]]
+
+
+def _sampler() -> ScriptedSampler:
+    return ScriptedSampler(GRADS, [_batch(lengths, S) for lengths in LENGTHS], B)
+
+
+def test_htspg_iterations_are_pinned() -> None:
+    """θ_{k+1} = θ_k + η g_k with eq. 13, θ_{k-1} bookkeeping, g_0 = 0, one shared ξ per pair,
+    and both batches counted."""
+    lr, beta = 0.5, 0.2
+    algo = HTSPG(lr=lr, beta=beta)
+    state = algo.initial_state(THETA0)
+    np.testing.assert_array_equal(state["theta_prev"], THETA0)
+    np.testing.assert_array_equal(state["tracking"], 0.0)
+    sampler = _sampler()
+    theta, theta_prev, g = THETA0.copy(), THETA0.copy(), np.zeros_like(THETA0)
+    for k in range(3):
+        state, stats = algo.iterate(state, sampler)  # type: ignore[arg-type]
+        now, prev = GRADS[2 * k], GRADS[2 * k + 1]
+        # the calls of this iteration: ĝ(θ_k, ξ_k), then ĝ(θ_{k-1}, ξ_k) with the same ξ_k
+        (theta_now_call, xi_now), (theta_prev_call, xi_prev) = sampler.calls[2 * k : 2 * k + 2]
+        np.testing.assert_array_equal(theta_now_call, theta)
+        np.testing.assert_array_equal(theta_prev_call, theta_prev)
+        assert xi_now is xi_prev is sampler.draws[k]
+        g = (1 - beta) * g + beta * now + (1 - beta) * (now - prev)
+        theta_prev, theta = theta, theta + lr * g
+        np.testing.assert_allclose(state["tracking"], g, rtol=1e-12)
+        np.testing.assert_allclose(state["theta"], theta, rtol=1e-12)
+        np.testing.assert_array_equal(state["theta_prev"], theta_prev)
+        lengths = np.array(LENGTHS[2 * k]) + np.array(LENGTHS[2 * k + 1])
+        np.testing.assert_array_equal(stats.env_steps, lengths.reshape(S, B).sum(1))
+        np.testing.assert_array_equal(stats.trajectories, [2 * B, 2 * B])
+        np.testing.assert_array_equal(stats.batch.length, LENGTHS[2 * k])  # on-policy batch
+        np.testing.assert_allclose(stats.estimate_norm, np.linalg.norm(now, axis=1))
+        np.testing.assert_allclose(stats.direction_norm, np.linalg.norm(g, axis=1))
+    assert len(sampler.draws) == 3
+    # First iteration by hand: θ_{-1} = θ_0 and g_0 = 0, so g_1 = 0.2 ĝ1 + 0.8 (ĝ1 - ĝ2).
+    np.testing.assert_allclose(
+        htspg_direction(np.zeros((2, 2)), GRADS[0], GRADS[1], beta),
+        [[0.2 - 0.8, -0.2 + 0.8], [0.4 - 1.6, 0.1]],
+    )
+
+
+def test_htspg_independent_batches_draws_twice() -> None:
+    """With independent_batches the batch at θ_{k-1} gets its own ξ."""
+    algo = HTSPG(lr=0.1, independent_batches=True)
+    sampler = _sampler()
+    state = algo.initial_state(THETA0)
+    for k in range(2):
+        state, _ = algo.iterate(state, sampler)  # type: ignore[arg-type]
+        (_, xi_now), (_, xi_prev) = sampler.calls[2 * k : 2 * k + 2]
+        assert xi_now is not xi_prev
+        assert (xi_now, xi_prev) == tuple(sampler.draws[2 * k : 2 * k + 2])
+
+
+def test_initial_states_do_not_alias_theta0() -> None:
+    """initial_state copies θ0, so updates never write into the caller's array."""
+    for algo in (HTSPG(lr=1.0), Momentum(lr=1.0), RPG(lr=1.0)):
+        theta0 = THETA0.copy()
+        state = algo.initial_state(theta0)
+        algo.iterate(state, _sampler())  # type: ignore[arg-type]
+        for value in state.values():
+            assert not np.shares_memory(value, theta0)
+        np.testing.assert_array_equal(theta0, THETA0)
+
+
+def test_momentum_iterations_are_pinned() -> None:
+    """One batch an iteration; m_k = (1-β) m_{k-1} + β ĝ(θ_k), θ_{k+1} = θ_k + η m_k."""
+    lr, beta = 0.25, 0.2
+    algo = Momentum(lr=lr, beta=beta)
+    state = algo.initial_state(THETA0)
+    np.testing.assert_array_equal(state["momentum"], 0.0)
+    sampler = _sampler()
+    theta, m = THETA0.copy(), np.zeros_like(THETA0)
+    for k in range(4):
+        state, stats = algo.iterate(state, sampler)  # type: ignore[arg-type]
+        theta_call, xi = sampler.calls[k]
+        np.testing.assert_array_equal(theta_call, theta)
+        assert xi is sampler.draws[k]
+        m = (1 - beta) * m + beta * GRADS[k]
+        theta = theta + lr * m
+        np.testing.assert_allclose(state["momentum"], m, rtol=1e-12)
+        np.testing.assert_allclose(state["theta"], theta, rtol=1e-12)
+        np.testing.assert_array_equal(stats.env_steps, np.reshape(LENGTHS[k], (S, B)).sum(1))
+        np.testing.assert_array_equal(stats.trajectories, [B, B])
+        np.testing.assert_allclose(stats.direction_norm, np.linalg.norm(m, axis=1))
+
+
+def test_rpg_iterations_are_pinned() -> None:
+    """One batch an iteration; θ_{k+1} = θ_k + η ĝ(θ_k)."""
+    lr = 0.1
+    algo = RPG(lr=lr)
+    state = algo.initial_state(THETA0)
+    assert set(state) == {"theta"}
+    sampler = _sampler()
+    theta = THETA0.copy()
+    for k in range(3):
+        state, stats = algo.iterate(state, sampler)  # type: ignore[arg-type]
+        np.testing.assert_array_equal(sampler.calls[k][0], theta)
+        theta = theta + lr * GRADS[k]
+        np.testing.assert_allclose(state["theta"], theta, rtol=1e-12)
+        np.testing.assert_array_equal(stats.env_steps, np.reshape(LENGTHS[k], (S, B)).sum(1))
+        np.testing.assert_array_equal(stats.trajectories, [B, B])
+        np.testing.assert_allclose(stats.estimate_norm, stats.direction_norm)
+
+
+def test_make_algorithm_picks_its_hyperparameters() -> None:
+    """make_algorithm passes each algorithm only the hyperparameters it takes."""
+    hyper = {"lr": 0.3, "beta": 0.5, "independent_batches": True}
+    htspg = make_algorithm("htspg", **hyper)
+    assert isinstance(htspg, HTSPG) and (htspg.lr, htspg.beta, htspg.independent_batches) == (
+        0.3,
+        0.5,
+        True,
+    )
+    momentum = make_algorithm("momentum", **hyper)
+    assert isinstance(momentum, Momentum) and (momentum.lr, momentum.beta) == (0.3, 0.5)
+    rpg = make_algorithm("rpg", **hyper)
+    assert isinstance(rpg, RPG) and rpg.lr == 0.3
+    with pytest.raises(HtspgError, match="htspg, momentum"):
+        make_algorithm("adam", lr=1.0)
+
+
+def test_check_finite_names_the_bad_seeds() -> None:
+    """A NaN or infinite estimate raises, naming the seed indexes and the way out."""
+    check_finite("g", np.ones((3, 2)))
+    values = np.ones((3, 2))
+    values[1, 0], values[2, 1] = np.nan, np.inf
+    with pytest.raises(HtspgError, match=r"\[1, 2\].*--lr"):
+        check_finite("gradient estimate", values)

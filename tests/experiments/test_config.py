@@ -1,0 +1,165 @@
+"""Training configs: defaults per task, overrides, validation messages, seed parsing."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import pytest
+
+from htspg.errors import HtspgError
+from htspg.experiments.config import TrainConfig, make_config, parse_seeds
+
+
+@pytest.mark.parametrize(
+    ("env", "expected"),
+    [
+        ("mario", {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}),
+        ("pmc", {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}),
+        ("pendulum", {"sigma": 0.5, "location": "mlp", "lr": 1e-3, "iterations": 200}),
+    ],
+)
+def test_defaults_depend_on_the_task(env: str, expected: dict[str, Any]) -> None:
+    """Each task has its documented scale, batch, budget and step size (SPEC §2, §4)."""
+    config = make_config(env, "htspg", "cauchy")
+    for key, value in expected.items():
+        assert getattr(config, key) == value, key
+    assert (config.gamma, config.beta) == (0.99, 0.2)
+    assert config.seeds == (0,)
+
+
+def test_gymnasium_id_is_accepted_as_env() -> None:
+    """The Gymnasium id maps to the short task name, with that task's defaults."""
+    config = make_config("htspg/PathologicalMountainCar-v0", "rpg", "gaussian")
+    assert config.env == "pmc" and config.sigma == 0.5
+
+
+def test_overrides_win_and_none_is_ignored() -> None:
+    """A set value beats the task default; None (an unset CLI flag) falls back to it."""
+    config = make_config("mario", "rpg", "gaussian", sigma=0.2, lr=None, batch_size=None)
+    assert config.sigma == 0.2
+    assert config.lr == 1e-5 and config.batch_size == 16
+    config = make_config("mario", "htspg", "cauchy", seeds=[3, 1], hidden=[8, 4])
+    assert config.seeds == (3, 1) and config.hidden == (8, 4)
+
+
+def test_unknown_override_key_is_named() -> None:
+    """A misspelt key is an error listing the known keys."""
+    with pytest.raises(HtspgError, match="'batchsize'.*allowed.*batch_size"):
+        make_config("mario", "htspg", "cauchy", batchsize=4)
+
+
+@pytest.mark.parametrize(
+    ("args", "named", "allowed"),
+    [
+        (("nope", "htspg", "cauchy"), "env 'nope'", ["mario", "pmc", "pendulum"]),
+        (("mario", "nope", "cauchy"), "algorithm 'nope'", ["htspg", "momentum", "rpg"]),
+        (("mario", "htspg", "nope"), "policy family 'nope'", ["cauchy", "gaussian", "student-t"]),
+    ],
+)
+def test_unknown_names_list_the_allowed_ones(
+    args: tuple[str, str, str], named: str, allowed: list[str]
+) -> None:
+    """An unknown env, algorithm or policy family is named along with every allowed name."""
+    with pytest.raises(HtspgError) as info:
+        make_config(*args)
+    message = str(info.value)
+    assert named in message and "allowed:" in message
+    for name in allowed:
+        assert name in message
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"batch_size": 0}, "batch_size=0 must be an integer >= 1"),
+        ({"batch_size": -3}, "batch_size=-3"),
+        ({"iterations": 0}, "iterations=0"),
+        ({"gamma": 0.0}, r"gamma=0.0 must lie in the open interval \(0, 1\)"),
+        ({"gamma": 1.0}, "gamma=1.0"),
+        ({"gamma": 1.5}, "gamma=1.5"),
+        ({"gamma": float("nan")}, "gamma=nan"),
+        ({"sigma": 0.0}, "sigma=0.0 must be a finite number > 0"),
+        ({"sigma": -1.0}, "sigma=-1.0"),
+        ({"lr": float("nan")}, "lr=nan must be a finite number > 0"),
+        ({"lr": float("inf")}, "lr=inf"),
+        ({"beta": 0.0}, r"beta=0.0 must lie in \(0, 1\]"),
+        ({"beta": 1.5}, "beta=1.5"),
+        ({"seeds": ()}, "at least one seed"),
+        ({"seeds": (1, 1)}, "distinct"),
+        ({"seeds": (-1,)}, "non-negative"),
+        ({"location": "conv"}, "location 'conv'"),
+        ({"hidden": (8, 0)}, "hidden"),
+        ({"checkpoint_every": -1}, "checkpoint_every=-1"),
+        ({"eval_episodes": 0}, "eval_episodes=0"),
+    ],
+)
+def test_bad_values_are_named(overrides: dict[str, Any], message: str) -> None:
+    """Each bad value raises an HtspgError naming it and what is allowed."""
+    with pytest.raises(HtspgError, match=message):
+        make_config("mario", "htspg", "cauchy", **overrides)
+
+
+def test_beta_one_is_allowed() -> None:
+    """β = 1 (plain SGD on the estimate) lies in (0, 1]."""
+    assert make_config("mario", "htspg", "cauchy", beta=1.0).beta == 1.0
+
+
+def test_validate_checks_a_directly_built_config() -> None:
+    """TrainConfig.validate rejects what make_config would."""
+    with pytest.raises(HtspgError, match="gamma"):
+        TrainConfig(gamma=2.0).validate()
+    assert TrainConfig().validate() == TrainConfig()
+
+
+def test_fingerprint_ignores_seeds_and_budget_only() -> None:
+    """A checkpoint may be resumed with other seeds or budget, not with another step size."""
+    base = make_config("mario", "htspg", "cauchy", iterations=10)
+    more = dataclasses.replace(base, iterations=20, seeds=(0, 1), checkpoint_every=3)
+    assert more.fingerprint() == base.fingerprint()
+    assert dataclasses.replace(base, lr=2e-5).fingerprint() != base.fingerprint()
+    assert "seeds" not in base.fingerprint() and "iterations" not in base.fingerprint()
+    as_json = base.to_json()
+    assert as_json["seeds"] == [0] and as_json["hidden"] == [64, 64]
+
+
+def test_family_params_by_family() -> None:
+    """Student-t takes ν, the generalized Gaussian its shape, other families nothing."""
+    assert make_config("mario", "htspg", "student-t", nu=3.0).family_params() == {"nu": 3.0}
+    assert make_config("mario", "htspg", "gen-gaussian", shape=1.2).family_params() == {"beta": 1.2}
+    assert make_config("mario", "htspg", "cauchy").family_params() == {}
+
+
+@pytest.mark.parametrize(
+    ("text", "seeds"),
+    [
+        ("0-9", tuple(range(10))),
+        ("0,2,5", (0, 2, 5)),
+        ("0-2,7", (0, 1, 2, 7)),
+        ("3", (3,)),
+        ("4-4", (4,)),
+        (" 1, 3-4 ", (1, 3, 4)),
+    ],
+)
+def test_parse_seeds(text: str, seeds: tuple[int, ...]) -> None:
+    """Ranges and lists of seeds, combined."""
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("a-b", "must look like 0-9"),
+        ("x", "must look like"),
+        ("", "must look like"),
+        ("-1", "must look like"),
+        ("1.5", "must look like"),
+        ("5-3", "'5-3' is empty"),
+        ("1,1", "twice"),
+        ("0-3,2", "twice"),
+    ],
+)
+def test_parse_seeds_rejects(text: str, message: str) -> None:
+    """Bad seed texts raise an HtspgError quoting them."""
+    with pytest.raises(HtspgError, match=message):
+        parse_seeds(text)

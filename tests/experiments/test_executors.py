@@ -1,0 +1,364 @@
+"""Executors: the same grid gives the same files in-process, in a process pool and on Ray, and a
+sweep survives a worker being killed."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from htspg.errors import HtspgError
+from htspg.experiments.executors import (
+    InProcessExecutor,
+    JobResult,
+    ProcessExecutor,
+    RayExecutor,
+    make_executor,
+)
+from htspg.experiments.grid import Grid
+
+SMALL: dict[str, Any] = {
+    "name": "small",
+    "envs": ["mario"],
+    "algos": ["htspg", "rpg"],
+    "policies": ["cauchy"],
+    "seeds": [0, 1],
+    "common": {
+        "iterations": 8,
+        "batch_size": 4,
+        "eval_every": 4,
+        "eval_episodes": 2,
+        "final_eval_episodes": 5,
+    },
+}
+#: long enough (a few seconds a job) to kill a worker mid-run, checkpointing often
+LONG: dict[str, Any] = {
+    "name": "long",
+    "envs": ["pmc"],
+    "algos": ["rpg"],
+    "policies": ["cauchy"],
+    "seeds": [0, 1],
+    "seeds_per_job": 1,
+    "common": {
+        "iterations": 120,
+        "batch_size": 8,
+        "eval_every": 20,
+        "eval_episodes": 4,
+        "final_eval_episodes": 5,
+        "checkpoint_every": 5,
+    },
+}
+
+
+def folder_contents(root: Path) -> dict[str, Any]:
+    """Every seed's progress.csv (wall_s dropped) and summary.json (wall_s dropped)."""
+    contents: dict[str, Any] = {}
+    for progress in sorted(root.rglob("progress.csv")):
+        with open(progress, newline="") as f:
+            rows = list(csv.reader(f))
+        wall = rows[0].index("wall_s")
+        key = str(progress.parent.relative_to(root))
+        summary = json.loads((progress.parent / "summary.json").read_text())
+        summary.pop("wall_s")
+        contents[key] = {"progress": [r[:wall] + r[wall + 1 :] for r in rows], "summary": summary}
+    return contents
+
+
+def result_without_wall(result: JobResult) -> dict[str, Any]:
+    data = dict(result.result or {})
+    data.pop("wall_s")
+    data["seeds"] = [{k: v for k, v in s.items() if k != "wall_s"} for s in data["seeds"]]
+    data.pop("out")
+    return data
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The small grid run in this process, all seeds of a configuration together."""
+    root = tmp_path_factory.mktemp("inprocess")
+    results = InProcessExecutor().run(Grid.from_dict(SMALL).expand(root), progress=False)
+    assert [r.status for r in results] == ["done", "done"]
+    contents = folder_contents(root)
+    assert sorted(contents) == [
+        f"mario/{a}-cauchy/seed_{s}" for a in ("htspg", "rpg") for s in (0, 1)
+    ]
+    return {"contents": contents, "results": [result_without_wall(r) for r in results]}
+
+
+def assert_same_as_reference(reference: dict[str, Any], root: Path, results: list[JobResult]):
+    assert all(r.status == "done" for r in results), [r.error for r in results]
+    assert folder_contents(root) == reference["contents"]
+    seeds = {
+        (r.job.config.algo, s["seed"]): s for r in results for s in result_without_wall(r)["seeds"]
+    }
+    expected = {(r["algo"], s["seed"]): s for r in reference["results"] for s in r["seeds"]}
+    assert seeds == expected
+
+
+def test_process_pool_one_seed_per_job_matches_in_process(
+    reference: dict[str, Any], tmp_path: Path
+) -> None:
+    grid = Grid.from_dict({**SMALL, "seeds_per_job": 1})
+    jobs = grid.expand(tmp_path)
+    results = ProcessExecutor(workers=2).run(jobs, progress=False)
+    assert [r.job for r in results] == jobs
+    assert_same_as_reference(reference, tmp_path, results)
+
+
+def test_inprocess_one_seed_per_job_matches_grouped_seeds(
+    reference: dict[str, Any], tmp_path: Path
+) -> None:
+    results = InProcessExecutor().run(
+        Grid.from_dict({**SMALL, "seeds_per_job": 1}).expand(tmp_path), progress=False
+    )
+    assert_same_as_reference(reference, tmp_path, results)
+
+
+@pytest.fixture(scope="module")
+def local_ray() -> Iterator[Any]:
+    """A local Ray instance of two CPUs for this module's Ray tests."""
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'htspg[ray]')")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_matches_in_process(local_ray: Any, reference: dict[str, Any], tmp_path: Path) -> None:
+    jobs = Grid.from_dict({**SMALL, "seeds_per_job": 1}).expand(tmp_path)
+    results = RayExecutor().run(jobs, progress=False)
+    assert [r.job for r in results] == jobs
+    assert_same_as_reference(reference, tmp_path, results)
+    assert local_ray.is_initialized(), "an executor must not stop a Ray it did not start"
+
+
+def _wait_for(predicate: Callable[[], Any], timeout: float, what: str) -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _processes(title_prefix: bytes) -> list[int]:
+    """PIDs whose command line (Ray sets it to ``ray::<task name>``) starts with a prefix."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if cmdline.startswith(title_prefix):
+            pids.append(int(entry))
+    return pids
+
+
+def _run_in_thread(fn: Callable[[], list[JobResult]]) -> tuple[threading.Thread, dict]:
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["results"] = fn()
+        except BaseException as exc:
+            box["error"] = exc
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    return thread, box
+
+
+def _kill_mid_run(seed_dir: Path, find_pids: Callable[[], list[int]]) -> None:
+    """Once ``seed_dir`` has a checkpoint (and no summary yet), SIGKILL the processes found."""
+    _wait_for(lambda: (seed_dir / "checkpoint.npz").exists(), 60, f"a checkpoint in {seed_dir}")
+    pids = _wait_for(find_pids, 10, "the worker process")
+    assert not (seed_dir / "summary.json").exists(), "the job finished before the kill"
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+
+
+def assert_every_iteration_once(root: Path, grid: Grid) -> None:
+    iterations = grid.common["iterations"]
+    for job in grid.expand(root):
+        for folder in job.seed_dirs():
+            with open(folder / "progress.csv", newline="") as f:
+                column = [int(row["iteration"]) for row in csv.DictReader(f)]
+            assert column == list(range(iterations + 1)), folder
+
+
+@pytest.fixture(scope="module")
+def long_reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The long grid, uninterrupted, in this process with its seeds together."""
+    root = tmp_path_factory.mktemp("long")
+    grid = Grid.from_dict({**LONG, "seeds_per_job": None})
+    assert all(r.status == "done" for r in InProcessExecutor().run(grid.expand(root), False))
+    return folder_contents(root)
+
+
+def test_killed_ray_worker_is_retried_and_nothing_is_duplicated(
+    local_ray: Any, long_reference: dict[str, Any], tmp_path: Path
+) -> None:
+    grid = Grid.from_dict(LONG)
+    jobs = grid.expand(tmp_path)
+    thread, box = _run_in_thread(lambda: RayExecutor().run(jobs, progress=False))
+    victim = jobs[0]
+    title = f"ray::htspg {victim.label}".encode()
+    _kill_mid_run(victim.seed_dirs()[0], lambda: _processes(title))
+    thread.join(timeout=120)
+    assert not thread.is_alive() and "error" not in box, box.get("error")
+    results = box["results"]
+    assert [r.status for r in results] == ["done", "done"], [r.error for r in results]
+    assert [r.job for r in results] == jobs
+    assert_every_iteration_once(tmp_path, grid)
+    assert folder_contents(tmp_path) == long_reference
+
+
+def test_killed_pool_worker_resumes_from_checkpoint(
+    long_reference: dict[str, Any], tmp_path: Path
+) -> None:
+    grid = Grid.from_dict(LONG)
+    jobs = grid.expand(tmp_path)
+    thread, box = _run_in_thread(lambda: ProcessExecutor(workers=2).run(jobs, progress=False))
+    parent = os.getpid()
+
+    def pool_worker() -> list[int]:
+        workers = [
+            pid
+            for pid in _processes(sys.executable.encode())
+            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+            and Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1] == str(parent)
+        ]
+        return workers[:1]
+
+    _kill_mid_run(jobs[0].seed_dirs()[0], pool_worker)
+    thread.join(timeout=120)
+    assert not thread.is_alive() and "error" not in box, box.get("error")
+    assert [r.status for r in box["results"]] == ["done", "done"]
+    assert_every_iteration_once(tmp_path, grid)
+    assert folder_contents(tmp_path) == long_reference
+
+
+def test_sweep_command_json_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from htspg.cli import main
+
+    grid = tmp_path / "grid.json"
+    grid.write_text(json.dumps({**SMALL, "seeds": [0]}))
+    command = ["sweep", str(grid), "--out", str(tmp_path / "runs"), "--json"]
+    assert main(command) == 0
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    assert report["counts"] == {"done": 2, "skipped": 0, "failed": 0}
+    assert [j["label"] for j in report["jobs"]] == [
+        "mario htspg-cauchy seeds 0",
+        "mario rpg-cauchy seeds 0",
+    ]
+    assert "2 jobs (2 done, 0 skipped, 0 failed)" in captured.err
+    assert main([*command, "--seeds-per-job", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["counts"]["skipped"] == 2
+    assert main(["sweep", str(tmp_path / "nope.json")]) == 2
+    assert "nope.json" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sweep_command_starts_and_stops_a_local_ray(tmp_path: Path) -> None:
+    """The CLI with ``--executor ray`` and no address starts its own Ray and stops it (~15 s)."""
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'htspg[ray]')")
+    grid = tmp_path / "grid.json"
+    grid.write_text(json.dumps({**SMALL, "algos": ["rpg"], "seeds": [0]}))
+    command = [sys.executable, "-m", "htspg.cli", "sweep", str(grid), "--out", str(tmp_path)]
+    done = subprocess.run(
+        [*command, "--executor", "ray", "--workers", "1", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["executor"] == "ray" and report["counts"] == {
+        "done": 1,
+        "skipped": 0,
+        "failed": 0,
+    }
+    assert report["jobs"][0]["result"]["seeds"][0]["iterations"] == 8
+    assert "mario rpg-cauchy seeds 0" in done.stderr
+    again = subprocess.run([*command, "--json"], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["counts"]["skipped"] == 1
+
+
+def test_make_executor_names_and_options() -> None:
+    assert isinstance(make_executor(), InProcessExecutor)
+    pool = make_executor("process", workers=3)
+    assert isinstance(pool, ProcessExecutor) and pool.workers == 3
+    assert make_executor("process").workers >= 1
+    with pytest.raises(HtspgError, match="unknown executor 'dask'.*inprocess, process, ray"):
+        make_executor("dask")
+    with pytest.raises(HtspgError, match="must be an integer >= 1"):
+        make_executor("process", workers=0)
+    with pytest.raises(HtspgError, match="--address applies to the ray executor"):
+        make_executor("process", address="auto")
+    with pytest.raises(HtspgError, match="one job at a time"):
+        make_executor("inprocess", workers=2)
+    with pytest.raises(HtspgError, match="workers=0 must be >= 1"):
+        ProcessExecutor(workers=0)
+
+
+def test_ray_missing_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(HtspgError, match=r"install htspg\[ray\]"):
+        make_executor("ray")
+
+
+def test_ray_options_are_checked() -> None:
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'htspg[ray]')")
+    with pytest.raises(HtspgError, match="with --address the cluster's CPUs decide"):
+        make_executor("ray", workers=2, address="auto")
+    assert make_executor("ray", workers=2).num_cpus == 2
+
+
+def test_a_failing_job_does_not_stop_the_others(tmp_path: Path) -> None:
+    jobs = Grid.from_dict({**SMALL, "seeds": [0]}).expand(tmp_path)
+    blocker = jobs[0].seed_dirs()[0] / "checkpoint.npz"
+    blocker.parent.mkdir(parents=True)
+    blocker.write_bytes(b"not a checkpoint")
+    results = InProcessExecutor().run(jobs, progress=False)
+    assert [r.status for r in results] == ["failed", "done"]
+    assert "corrupt" in (results[0].error or "") and str(blocker) in (results[0].error or "")
+
+
+def _drop_wall(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _drop_wall(v) for k, v in obj.items() if "wall" not in k}
+    if isinstance(obj, list):
+        return [_drop_wall(v) for v in obj]
+    return obj
+
+
+def test_run_figure_through_a_process_pool_matches_in_process(tmp_path: Path) -> None:
+    from htspg.experiments.figures import Entry, Figure, run_figure
+
+    tiny = SMALL["common"]
+    figure = Figure(
+        "tiny",
+        "two curves on Mario",
+        (Entry("mario", "htspg", "cauchy", tiny), Entry("mario", "rpg", "cauchy", tiny)),
+        seeds=(0, 1),
+    )
+    alone = run_figure(figure, tmp_path / "inprocess", progress=False)
+    pooled = run_figure(
+        figure, tmp_path / "pool", progress=False, executor=ProcessExecutor(workers=2)
+    )
+    assert _drop_wall(pooled) == _drop_wall(alone)
+    assert (tmp_path / "pool" / "tiny.png").exists()

@@ -1,0 +1,271 @@
+"""Training runs: run folders, progress tables, seed independence, determinism, resuming."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from htspg.errors import HtspgError
+from htspg.experiments import runner
+from htspg.experiments.config import TrainConfig, make_config
+from htspg.experiments.runner import train
+from htspg.experiments.store import load_checkpoint
+
+SPEC_COLUMNS = [
+    "iteration",
+    "env_steps",
+    "trajectories",
+    "mean_return",
+    "success_rate",
+    "grad_norm",
+    "wall_s",
+]
+
+
+def _config(**overrides: Any) -> TrainConfig:
+    values: dict[str, Any] = {
+        "iterations": 20,
+        "batch_size": 4,
+        "eval_every": 5,
+        "eval_episodes": 2,
+        "final_eval_episodes": 5,
+        "sigma": 0.05,  # large enough that the coin is found now and then: non-trivial numbers
+        "lr": 1e-4,
+    }
+    values.update(overrides)
+    return make_config("mario", "htspg", "cauchy", **values)
+
+
+def _seed_dir(out: Path, seed: int, env: str = "mario", name: str = "htspg-cauchy") -> Path:
+    return out / env / name / f"seed_{seed}"
+
+
+def _progress(folder: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and the rows of progress.csv, as the exact strings written."""
+    with open(folder / "progress.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def _without_wall(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in row.items() if k != "wall_s"} for row in rows]
+
+
+def _summary(folder: Path) -> dict[str, Any]:
+    return {
+        k: v for k, v in json.loads((folder / "summary.json").read_text()).items() if k != "wall_s"
+    }
+
+
+def test_train_writes_a_folder_per_seed(tmp_path: Path) -> None:
+    """OUT/<env>/<algo>-<policy>/seed_<k>/ holds config.json, progress.csv, summary.json and
+    a loadable checkpoint.npz."""
+    config = _config(seeds=(0, 3), iterations=6)
+    train(config, tmp_path, progress=False)
+    for seed in (0, 3):
+        folder = _seed_dir(tmp_path, seed)
+        for name in ("config.json", "progress.csv", "summary.json", "checkpoint.npz"):
+            assert (folder / name).is_file(), name
+        saved = json.loads((folder / "config.json").read_text())
+        assert saved["seed"] == seed
+        assert (saved["env"], saved["algo"], saved["policy"]) == ("mario", "htspg", "cauchy")
+        assert saved["lr"] == 1e-4 and saved["batch_size"] == 4
+        assert saved["task"]["id"] == "htspg/Mario1D-v0"
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["seed"] == seed and summary["iterations"] == 6
+        assert len(summary["theta"]) == saved["num_params"] == 2
+        arrays, meta = load_checkpoint(folder / "checkpoint.npz")
+        assert meta["iteration"] == 6
+        np.testing.assert_array_equal(arrays["state_theta"], summary["theta"])
+    assert not list(tmp_path.glob("**/*.tmp"))
+
+
+def test_progress_table_columns_and_rows(tmp_path: Path) -> None:
+    """One row an iteration (plus iteration 0), the SPEC columns, env_steps strictly increasing,
+    evaluations every eval_every iterations."""
+    result = train(_config(iterations=12), tmp_path, progress=False)
+    header, rows = _progress(_seed_dir(tmp_path, 0))
+    for column in SPEC_COLUMNS + ["eval_mean_return", "eval_success_rate", "estimate_norm"]:
+        assert column in header, column
+    assert [int(r["iteration"]) for r in rows] == list(range(13))
+    steps = [int(r["env_steps"]) for r in rows]
+    assert steps[0] == 0 and all(b > a for a, b in zip(steps, steps[1:], strict=False))
+    assert steps[-1] == result.summaries[0]["env_steps"]
+    # HT-SPG simulates two batches of B = 4 trajectories an iteration.
+    assert [int(r["trajectories"]) for r in rows] == [8 * k for k in range(13)]
+    evaluated = [int(r["iteration"]) for r in rows if r["eval_success_rate"] != ""]
+    assert evaluated == [0, 5, 10, 12]
+    for r in rows[1:]:
+        assert 0.0 <= float(r["success_rate"]) <= 1.0
+        assert float(r["grad_norm"]) >= 0.0
+    walls = [float(r["wall_s"]) for r in rows]
+    assert walls == sorted(walls)
+
+
+def test_env_steps_count_every_simulated_step(tmp_path: Path) -> None:
+    """RPG's env_steps grow by its one batch; HT-SPG's by both of its batches."""
+    train(_config(iterations=4, eval_every=4), tmp_path, progress=False)
+    train(
+        make_config(
+            "mario",
+            "rpg",
+            "cauchy",
+            iterations=4,
+            batch_size=4,
+            eval_every=4,
+            eval_episodes=2,
+            final_eval_episodes=2,
+            sigma=0.05,
+        ),
+        tmp_path,
+        progress=False,
+    )
+    _, rpg_rows = _progress(_seed_dir(tmp_path, 0, name="rpg-cauchy"))
+    assert [int(r["trajectories"]) for r in rpg_rows] == [0, 4, 8, 12, 16]
+    increments = np.diff([int(r["env_steps"]) for r in rpg_rows])
+    # Mario trajectories run at most to the horizon; B = 4 of them per iteration.
+    assert np.all(increments >= 4)
+
+
+def test_seed_alone_equals_seed_in_a_group(tmp_path: Path) -> None:
+    """Seed 1 trained alone writes the same progress and summary as inside seeds (0, 1, 2)."""
+    train(_config(seeds=(0, 1, 2)), tmp_path / "group", progress=False)
+    train(_config(seeds=(1,)), tmp_path / "alone", progress=False)
+    group, alone = _seed_dir(tmp_path / "group", 1), _seed_dir(tmp_path / "alone", 1)
+    assert _without_wall(_progress(group)[1]) == _without_wall(_progress(alone)[1])
+    assert _summary(group) == _summary(alone)
+    # ... and the seeds of the group really differ from one another.
+    assert _progress(_seed_dir(tmp_path / "group", 0))[1][-1] != _progress(group)[1][-1]
+
+
+def test_same_command_twice_is_identical(tmp_path: Path) -> None:
+    """Two runs of one config into two folders agree in everything but wall time."""
+    for name in ("a", "b"):
+        train(_config(seeds=(0, 1)), tmp_path / name, progress=False)
+    for seed in (0, 1):
+        a, b = _seed_dir(tmp_path / "a", seed), _seed_dir(tmp_path / "b", seed)
+        assert _without_wall(_progress(a)[1]) == _without_wall(_progress(b)[1])
+        assert _summary(a) == _summary(b)
+
+
+def test_finished_run_is_reused_not_retrained(tmp_path: Path) -> None:
+    """Training a finished configuration again returns its summaries and leaves its files."""
+    first = train(_config(iterations=5), tmp_path, progress=False)
+    folder = _seed_dir(tmp_path, 0)
+    before = (folder / "progress.csv").read_text()
+    again = train(_config(iterations=5), tmp_path, progress=False)
+    assert again.summaries == first.summaries
+    assert (folder / "progress.csv").read_text() == before
+
+
+def test_extending_a_finished_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
+    """10 iterations (checkpoint every 5), then the same folder with 20, gives the 20-iteration
+    run exactly: every progress row and the summary, wall time aside."""
+    final = {"final_eval_episodes": 40}
+    train(_config(iterations=20, checkpoint_every=5, **final), tmp_path / "whole", progress=False)
+    train(_config(iterations=10, checkpoint_every=5, **final), tmp_path / "parts", progress=False)
+    train(_config(iterations=20, checkpoint_every=5, **final), tmp_path / "parts", progress=False)
+    whole, parts = _seed_dir(tmp_path / "whole", 0), _seed_dir(tmp_path / "parts", 0)
+    assert _without_wall(_progress(parts)[1]) == _without_wall(_progress(whole)[1])
+    assert _summary(parts) == _summary(whole)
+    assert 0.0 < _summary(whole)["final_success_rate"] < 1.0  # the evaluation is informative
+
+
+def test_interrupted_run_resumes_to_the_uninterrupted_result(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run interrupted after its iteration-6 checkpoint resumes to the same result."""
+    config = _config(seeds=(0, 1), checkpoint_every=3)
+    train(config, tmp_path / "whole", progress=False)
+
+    real_build = runner.build
+
+    def interrupting_build(cfg: TrainConfig) -> runner.Components:
+        comp = real_build(cfg)
+        iterate, calls = comp.algorithm.iterate, [0]
+
+        def iterate_until_interrupted(state: Any, sampler: Any) -> Any:
+            calls[0] += 1
+            if calls[0] == 8:
+                raise KeyboardInterrupt
+            return iterate(state, sampler)
+
+        comp.algorithm.iterate = iterate_until_interrupted  # type: ignore[method-assign]
+        return comp
+
+    monkeypatch.setattr(runner, "build", interrupting_build)
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path / "parts", progress=False)
+    _, meta = load_checkpoint(_seed_dir(tmp_path / "parts", 0) / "checkpoint.npz")
+    assert meta["iteration"] == 6
+    assert not (_seed_dir(tmp_path / "parts", 0) / "summary.json").exists()
+    monkeypatch.setattr(runner, "build", real_build)
+    train(config, tmp_path / "parts", progress=False)
+    for seed in (0, 1):
+        whole, parts = _seed_dir(tmp_path / "whole", seed), _seed_dir(tmp_path / "parts", seed)
+        assert _without_wall(_progress(parts)[1]) == _without_wall(_progress(whole)[1])
+        assert _summary(parts) == _summary(whole)
+
+
+def test_corrupt_checkpoint_is_named_with_the_way_out(tmp_path: Path) -> None:
+    """Garbage in checkpoint.npz raises an HtspgError naming the file and --restart."""
+    train(_config(iterations=5, checkpoint_every=2), tmp_path, progress=False)
+    ckpt = _seed_dir(tmp_path, 0) / "checkpoint.npz"
+    ckpt.write_bytes(b"\x00not a zip file\xff" * 10)
+    with pytest.raises(HtspgError) as info:
+        train(_config(iterations=8), tmp_path, progress=False)
+    assert str(ckpt) in str(info.value) and "--restart" in str(info.value)
+
+
+def test_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
+    """Resuming with another step size raises an HtspgError naming lr and --restart."""
+    train(_config(iterations=5), tmp_path, progress=False)
+    with pytest.raises(HtspgError, match=r"differs in: lr.*--restart"):
+        train(_config(iterations=8, lr=3e-4), tmp_path, progress=False)
+
+
+def test_checkpoint_beyond_the_budget_is_refused(tmp_path: Path) -> None:
+    """A checkpoint at iteration 6 cannot be 'resumed' with --iterations 4."""
+    train(_config(iterations=6), tmp_path, progress=False)
+    with pytest.raises(HtspgError, match="beyond --iterations 4"):
+        train(_config(iterations=4), tmp_path, progress=False)
+
+
+def test_restart_starts_over(tmp_path: Path) -> None:
+    """restart=True ignores a corrupt or foreign checkpoint and reproduces a fresh run."""
+    train(_config(iterations=5), tmp_path / "fresh", progress=False)
+    train(_config(iterations=5, lr=3e-4), tmp_path / "other", progress=False)
+    ckpt = _seed_dir(tmp_path / "other", 0) / "checkpoint.npz"
+    ckpt.write_bytes(b"garbage")
+    train(_config(iterations=5), tmp_path / "other", restart=True, progress=False)
+    fresh, other = _seed_dir(tmp_path / "fresh", 0), _seed_dir(tmp_path / "other", 0)
+    assert _without_wall(_progress(other)[1]) == _without_wall(_progress(fresh)[1])
+    assert _summary(other) == _summary(fresh)
+
+
+def test_unwritable_output_folder_is_an_htspg_error(tmp_path: Path) -> None:
+    """An --out under a regular file raises an HtspgError naming the folder."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(HtspgError, match="not writable"):
+        train(_config(iterations=2), blocker / "runs", progress=False)
+
+
+def test_run_result_json(tmp_path: Path) -> None:
+    """to_json holds env, algo, policy, the summed env_steps, wall_s and per-seed finals."""
+    result = train(_config(seeds=(0, 2), iterations=4), tmp_path, progress=False)
+    obj = json.loads(json.dumps(result.to_json()))
+    assert (obj["env"], obj["algo"], obj["policy"]) == ("mario", "htspg", "cauchy")
+    assert [s["seed"] for s in obj["seeds"]] == [0, 2]
+    assert obj["env_steps"] == sum(s["env_steps"] for s in obj["seeds"]) > 0
+    for s in obj["seeds"]:
+        _, rows = _progress(_seed_dir(tmp_path, s["seed"]))
+        assert s["env_steps"] == int(rows[-1]["env_steps"])
+        assert 0.0 <= s["final_success_rate"] <= 1.0
+        assert isinstance(s["final_mean_return"], float)
+    assert obj["wall_s"] > 0 and obj["config"]["seeds"] == [0, 2]
