@@ -16,8 +16,10 @@ $(STAMP): $(BIN)/python pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
+# The quick versions of the paper's 1-D figures (10 seeds, a quarter of the step budget),
+# on both cores; the full versions: `htspg reproduce all --executor process --workers 2`.
 demo: $(STAMP)
-	$(BIN)/htspg demo --out runs/demo
+	$(BIN)/htspg reproduce all --quick --executor process --workers 2 --out runs/demo
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -101,3 +101,13 @@ def steps_to_threshold(curves: SeedCurves, threshold: float) -> Array:
         if hit.size:
             out[i] = x[hit[0]]
     return out
+
+
+def late_fluctuation(curves: SeedCurves, fraction: float = 0.5) -> Array:
+    """Per seed, the standard deviation of its evaluation success rates over the last
+    ``fraction`` of its evaluations: how much a run still swings once it has trained."""
+    out = np.empty(len(curves.raw))
+    for i, (_, y) in enumerate(curves.raw):
+        tail = y[int(len(y) * (1.0 - fraction)) :]
+        out[i] = float(np.std(tail)) if len(tail) else np.nan
+    return out

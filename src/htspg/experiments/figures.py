@@ -11,7 +11,12 @@ from typing import Any
 import numpy as np
 
 from htspg.errors import HtspgError
-from htspg.experiments.aggregate import bootstrap_ci, load_curves, steps_to_threshold
+from htspg.experiments.aggregate import (
+    bootstrap_ci,
+    late_fluctuation,
+    load_curves,
+    steps_to_threshold,
+)
 from htspg.experiments.config import make_config
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
@@ -123,6 +128,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
                 "config": config.to_json(),
                 **finals,
                 "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
+                "steps_to_threshold": [None if np.isnan(x) else float(x) for x in reach],
+                "late_fluctuation": _mean_ci(late_fluctuation(curves).tolist()),
                 "threshold": figure.threshold,
                 "env_steps_per_seed": _mean_ci([s["env_steps"] for s in curves.summaries]),
                 "wall_s_max": max(s["wall_s"] for s in curves.summaries),
