@@ -193,7 +193,12 @@ def _collect(task: BatchedTask, xi: RolloutNoise, steps: list) -> Batch:  # type
     events = {}
     for name, reduce in task.event_reduce.items():
         total = np.bincount(traj, np.concatenate([step[5][name] for step in steps]), n_traj)
-        events[name] = (total > 0).astype(np.float64) if reduce == "any" else total / length
+        if reduce == "any":
+            events[name] = (total > 0).astype(np.float64)
+        elif reduce == "mean":
+            events[name] = total / length
+        else:
+            events[name] = total
     terminated = np.bincount(traj, np.concatenate([step[4] for step in steps]), n_traj) > 0
     t_index = np.concatenate([np.full(len(step[0]), k) for k, step in enumerate(steps)])
     order = np.argsort(traj, kind="stable")  # trajectory-major, time order kept within each

@@ -17,7 +17,10 @@ How it behaves inside SB3:
 - **Entropy.** Where the family has a closed-form entropy (``Family.closed_form_entropy``; all
   registered families do) the entropy bonus uses it, summed over action dimensions. For a
   family without one, :meth:`HeavyTailedDistribution.entropy` returns ``None`` and SB3's PPO and
-  A2C fall back to the single-sample estimate ``-mean(log_prob)`` of the rollout's actions.
+  A2C fall back to the estimate ``-mean(log_prob)`` over the minibatch's stored actions. That
+  estimate's value is unbiased at the rollout policy, but its expected gradient there is zero
+  (the score has zero mean), so unlike a closed form it does not push the scale up; it only
+  acts once the policy has moved away from the one that sampled the actions.
 - **Shape parameters** (``nu`` of ``student-t``, ``beta`` of ``gen-gaussian``) pass through
   ``policy_kwargs={"family": "student-t", "family_kwargs": {"nu": 3.0}}``; both are stored
   with the model, so ``save``/``load`` restore the same family.

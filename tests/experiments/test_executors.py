@@ -50,7 +50,7 @@ LONG: dict[str, Any] = {
     "seeds": [0, 1],
     "seeds_per_job": 1,
     "common": {
-        "iterations": 120,
+        "iterations": 80,
         "batch_size": 8,
         "eval_every": 20,
         "eval_episodes": 4,
@@ -265,8 +265,11 @@ def test_sweep_command_json_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixt
         "mario rpg-cauchy seeds 0",
     ]
     assert "2 jobs (2 done, 0 skipped, 0 failed)" in captured.err
+    assert "[1/2] done    mario htspg-cauchy seeds 0 (" in captured.err
     assert main([*command, "--seeds-per-job", "1"]) == 0
-    assert json.loads(capsys.readouterr().out)["counts"]["skipped"] == 2
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["counts"]["skipped"] == 2
+    assert "[2/2] 2 job(s) already finished, skipped" in captured.err
     assert main(["sweep", str(tmp_path / "nope.json")]) == 2
     assert "nope.json" in capsys.readouterr().err
 

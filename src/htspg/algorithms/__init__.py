@@ -10,6 +10,7 @@ from htspg.algorithms.htspg import HTSPG, htspg_direction
 from htspg.algorithms.momentum import Momentum, momentum_direction
 from htspg.algorithms.rpg import RPG, rpg_update
 from htspg.algorithms.storm_pg import StormPG, storm_direction
+from htspg.algorithms.trpo import TRPO
 from htspg.errors import choice_error
 
 ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
@@ -17,6 +18,7 @@ ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
     "rpg": RPG,
     "momentum": Momentum,
     "storm-pg": StormPG,
+    "trpo": TRPO,
 }
 
 #: the hyperparameters each algorithm takes from a training config
@@ -25,6 +27,9 @@ HYPERPARAMETERS: dict[str, tuple[str, ...]] = {
     "rpg": ("lr",),
     "momentum": ("lr", "beta"),
     "storm-pg": ("lr", "alpha", "initial_batch_size", "horizon", "weight_clip", "gamma"),
+    # TRPO's trust-region settings (max_kl, damping, λ, …) keep their SPEC §4 defaults; its
+    # horizon defaults to the task's episode length, not the random-horizon mean.
+    "trpo": ("gamma",),
 }
 
 
@@ -46,6 +51,7 @@ __all__ = [
     "Sampler",
     "StormPG",
     "State",
+    "TRPO",
     "htspg_direction",
     "make_algorithm",
     "momentum_direction",

@@ -1,7 +1,8 @@
 """The sparse-reward tasks, registered with Gymnasium on ``import htspg``.
 
 ``TASKS`` maps the short CLI names to the batched dynamics; ``ENV_IDS`` maps them to the
-Gymnasium ids (``gymnasium.make("htspg/Mario1D-v0")``).
+Gymnasium ids (``gymnasium.make("htspg/Mario1D-v0")``). Sparse Hopper's Gymnasium face needs
+MuJoCo, which is imported only when that env or the batched Hopper task is made.
 """
 
 from __future__ import annotations
@@ -11,13 +12,14 @@ from typing import Any
 import gymnasium as gym
 
 from htspg.envs.base import BatchedTask, BatchedTaskEnv, Transition
+from htspg.envs.hopper import SparseHopper
 from htspg.envs.mario import Mario1D
 from htspg.envs.mountain_car import PathologicalMountainCar
 from htspg.envs.pendulum import SparsePendulum
 from htspg.errors import choice_error
 
 TASKS: dict[str, type[BatchedTask]] = {
-    task.name: task for task in (Mario1D, PathologicalMountainCar, SparsePendulum)
+    task.name: task for task in (Mario1D, PathologicalMountainCar, SparsePendulum, SparseHopper)
 }
 ENV_IDS: dict[str, str] = {name: task.env_id for name, task in TASKS.items()}
 
@@ -25,6 +27,7 @@ _ENTRY_POINTS = {
     "mario": "htspg.envs.mario:Mario1DEnv",
     "pmc": "htspg.envs.mountain_car:PathologicalMountainCarEnv",
     "pendulum": "htspg.envs.pendulum:SparsePendulumEnv",
+    "hopper": "htspg.envs.hopper_env:SparseHopperEnv",
 }
 
 
@@ -61,6 +64,7 @@ __all__ = [
     "BatchedTaskEnv",
     "Mario1D",
     "PathologicalMountainCar",
+    "SparseHopper",
     "SparsePendulum",
     "Transition",
     "canonical_env_name",

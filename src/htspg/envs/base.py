@@ -25,7 +25,8 @@ class Transition:
 
     ``events`` holds per-copy indicators of the task's notable outcomes (the coin collected,
     a goal reached, the pole upright); the task's ``event_reduce`` says how an episode's
-    indicators reduce to one number ("any": did it happen; "mean": the fraction of steps).
+    indicators reduce to one number ("any": did it happen; "mean": the fraction of steps;
+    "sum": the episode's total, e.g. a distance from per-step displacements).
     """
 
     next_state: Array
@@ -46,7 +47,7 @@ class BatchedTask(ABC):
     action_high: ClassVar[tuple[float, ...]]
     max_episode_steps: ClassVar[int]
     #: per event name, how an episode's per-step indicators reduce to one number
-    event_reduce: ClassVar[dict[str, Literal["any", "mean"]]]
+    event_reduce: ClassVar[dict[str, Literal["any", "mean", "sum"]]]
     #: the event whose episode value is the task's success measure (SPEC §1)
     success_event: ClassVar[str]
 

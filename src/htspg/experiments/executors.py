@@ -16,6 +16,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import threading
 import time
 import traceback
 from abc import ABC, abstractmethod
@@ -39,6 +40,7 @@ SINGLE_THREAD_ENV = {
 }
 EXECUTORS = ("inprocess", "process", "ray")
 DEFAULT_RETRIES = 3
+ORPHAN_CHECK_SECONDS = 0.5
 
 
 def init_worker() -> None:
@@ -47,6 +49,23 @@ def init_worker() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+def init_pool_worker() -> None:
+    """:func:`init_worker`, and exit when the process that started this worker is gone.
+
+    A pool worker blocks on its job queue forever if its parent is SIGKILLed; this watchdog
+    ends it instead, so a killed sweep leaves no orphans (its jobs resume on the next run).
+    """
+    init_worker()
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(ORPHAN_CHECK_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="htspg-orphan-watchdog", daemon=True).start()
 
 
 def run_job(job: Job, progress: bool = False) -> dict[str, Any]:
@@ -214,9 +233,9 @@ def _single_thread_env() -> Iterator[None]:
 class ProcessExecutor(Executor):
     """A pool of ``workers`` fresh processes on this machine, one job per worker at a time.
 
-    Workers are started with ``spawn`` (no state inherited from the caller) and run
-    single-threaded. When a worker dies the pool is rebuilt and the unfinished jobs resume
-    from their checkpoints, up to ``max_retries`` times.
+    Workers are started with ``spawn`` (no state inherited from the caller), run
+    single-threaded and exit if the caller is killed. When a worker dies the pool is rebuilt
+    and the unfinished jobs resume from their checkpoints, up to ``max_retries`` times.
     """
 
     name = "process"
@@ -241,7 +260,7 @@ class ProcessExecutor(Executor):
                 with ProcessPoolExecutor(
                     max_workers=min(self.workers, len(pending)),
                     mp_context=context,
-                    initializer=init_worker,
+                    initializer=init_pool_worker,
                 ) as pool:
                     futures = {pool.submit(run_job, job): i for i, job in pending.items()}
                     try:
@@ -425,6 +444,7 @@ __all__ = [
     "JobResult",
     "ProcessExecutor",
     "RayExecutor",
+    "init_pool_worker",
     "init_worker",
     "make_executor",
     "run_job",

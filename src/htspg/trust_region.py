@@ -1,0 +1,309 @@
+"""The trust-region policy step of TRPO (Schulman et al. 2015), for every policy family.
+
+One step maximizes the surrogate ``L(θ') = mean_t exp(log π_θ'(a_t|s_t) − log π_old(a_t|s_t)) A_t``
+subject to ``mean_s KL(π_θ(·|s) ‖ π_θ'(·|s)) ≤ max_kl``: the natural-gradient direction
+``x ≈ F⁻¹ ∇L`` by conjugate gradient (F the Fisher matrix, as the Hessian of the mean KL at
+θ, plus ``damping · I``), scaled to the boundary of the quadratic trust region, then
+backtracking until the exact KL bound holds and the surrogate improves enough.
+
+The Fisher matrix is exact for every family: ``F = mean_s J_sᵀ M_s J_s`` with ``J_s`` the
+Jacobian of (μ_θ(s), log σ_θ) and ``M_s`` the family's Fisher information in those
+coordinates — ``[[c_μ/σ², c_×/σ], [c_×/σ, c_σ]]`` per action dimension, the constants
+computed once per family by quadrature of its standard score (Gaussian 1, 0, 2; Cauchy ½, 0,
+½; tests check the others). This is LOGO's analytic Fisher-vector product for the Gaussian,
+generalized.
+
+The KL that the line search bounds, between two members of a family:
+``torch.distributions.kl_divergence`` where torch has it for the pair (Gaussian, Cauchy,
+Laplace, Gumbel); otherwise (Student-t, logistic, generalized Gaussian) a deterministic
+quadrature of ``E_p[log p − log q]``, the trapezoid rule in ``t`` with ``ε = sinh t``, which
+is accurate to about 1e-6 relative for the smooth families and 1e-2 for the generalized
+Gaussian's kink at the KL sizes a trust region allows (tests compare it with ``scipy``).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch.distributions import Distribution, kl_divergence
+
+from htspg.distributions import Family
+from htspg.policies import Policy
+
+Array = NDArray[np.float64]
+QUANTILE_NODES = 64
+
+
+QUADRATURE_NODES = 128
+QUADRATURE_RANGE = 12.0
+FISHER_NODES = 6000
+FISHER_RANGE = 30.0
+
+
+@functools.cache
+def _sinh_rule(scipy_name: str, scipy_args: tuple[float, ...], n: int, t_max: float) -> tuple:
+    """Nodes ε = sinh t (t on an even, symmetric grid: no node at the centre, where a score
+    may be discontinuous) and normalized weights ∝ f(ε) cosh t for the standard density f."""
+    import scipy.stats
+
+    t = np.linspace(-t_max, t_max, n)
+    eps = np.sinh(t)
+    with np.errstate(over="ignore", under="ignore"):
+        weight = getattr(scipy.stats, scipy_name)(*scipy_args).pdf(eps) * np.cosh(t)
+    keep = np.isfinite(weight) & (weight > 0)
+    return eps[keep], weight[keep] / weight[keep].sum()
+
+
+def _rule(family: Family, n: int, t_max: float) -> tuple[Array, Array]:
+    return _sinh_rule(family.scipy_name, tuple(family.scipy_args), n, t_max)
+
+
+def family_kl(family: Family, p: Distribution, q: Distribution) -> torch.Tensor:
+    """KL(p ‖ q) elementwise for two distributions of ``family`` (closed form or quadrature)."""
+    try:
+        return kl_divergence(p, q)
+    except NotImplementedError:
+        return quadrature_kl(family, p, q)
+
+
+def quadrature_kl(
+    family: Family, p: Distribution, q: Distribution, nodes: int = QUADRATURE_NODES
+) -> torch.Tensor:
+    """KL(p ‖ q) = E_ε[log p(μ_p + σ_p ε) − log q(μ_p + σ_p ε)] by the sinh-trapezoid rule
+    (``p`` and ``q`` of ``family``, each with ``loc`` and ``scale``)."""
+    eps, weight = _rule(family, nodes, QUADRATURE_RANGE)
+    shape = (-1, *([1] * p.loc.dim()))
+    points = p.loc + p.scale * torch.from_numpy(eps).view(shape)
+    return ((p.log_prob(points) - q.log_prob(points)) * torch.from_numpy(weight).view(shape)).sum(0)
+
+
+@functools.cache
+def _fisher_constants(family: Family) -> tuple[float, float, float]:
+    eps, weight = _rule(family, FISHER_NODES, FISHER_RANGE)
+    x = torch.from_numpy(eps).requires_grad_(True)
+    log_f = family.distribution(torch.zeros_like(x), torch.ones_like(x)).log_prob(x)
+    (d_log_f,) = torch.autograd.grad(log_f.sum(), x)
+    # scores of log p(a) = log f((a − μ)/σ) − log σ at a = μ + σ ε, times σ for the location
+    score_loc = -d_log_f.numpy()
+    score_log_scale = score_loc * eps - 1.0
+    return (
+        float(weight @ (score_loc * score_loc)),
+        float(weight @ (score_loc * score_log_scale)),
+        float(weight @ (score_log_scale * score_log_scale)),
+    )
+
+
+def fisher_constants(family: Family) -> tuple[float, float, float]:
+    """``(c_μ, c_×, c_σ)``: the Fisher information of ``family`` at scale 1 in the coordinates
+    (location, log scale): ``E[s_μ²]``, ``E[s_μ s_logσ]``, ``E[s_logσ²]``."""
+    return _fisher_constants(family)
+
+
+def mean_kl(
+    policy: Policy, theta_old: torch.Tensor, theta: torch.Tensor, obs: torch.Tensor
+) -> torch.Tensor:
+    """``mean_s Σ_dims KL(π_old(·|s) ‖ π_θ(·|s))`` over the rows of ``obs`` (one seed's θ)."""
+    rows = np.zeros(len(obs), dtype=np.int64)
+    p = policy.distribution(theta_old.detach()[None], obs, rows)
+    q = policy.distribution(theta[None], obs, rows)
+    return family_kl(policy.family, p, q).sum(-1).mean()
+
+
+def conjugate_gradient(
+    matvec: Callable[[torch.Tensor], torch.Tensor],
+    b: torch.Tensor,
+    iterations: int = 10,
+    tolerance: float = 1e-10,
+) -> torch.Tensor:
+    """Approximately solve ``A x = b`` for symmetric positive-definite ``A`` given ``x ↦ A x``."""
+    x = torch.zeros_like(b)
+    r, p = b.clone(), b.clone()
+    rr = r @ r
+    for _ in range(iterations):
+        if rr < tolerance:
+            break
+        ap = matvec(p)
+        alpha = rr / (p @ ap)
+        x = x + alpha * p
+        r = r - alpha * ap
+        rr_new = r @ r
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return x
+
+
+def fisher_vector_product(
+    policy: Policy, theta: torch.Tensor, obs: torch.Tensor, damping: float = 0.0
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``v ↦ F v + damping · v`` with F the exact Fisher matrix of π_θ averaged over ``obs``.
+
+    ``F v = mean_s J_sᵀ M_s J_s v``: ``J v`` by the double-backward trick (the gradient of
+    ``uᵀ J`` with respect to a dummy ``u``), then one backward pass for ``Jᵀ (M J v)``.
+    """
+    c_loc, c_cross, c_scale = fisher_constants(policy.family)
+    th = theta.detach().clone().requires_grad_(True)
+    rows = np.zeros(len(obs), dtype=np.int64)
+    dist = policy.distribution(th[None], obs, rows)
+    outputs = torch.stack([dist.loc, torch.log(dist.scale)], dim=-1)
+    sigma = dist.scale.detach()
+    dummy = torch.zeros_like(outputs, requires_grad=True)
+    (jt_dummy,) = torch.autograd.grad((outputs * dummy).sum(), th, create_graph=True)
+
+    def product(v: torch.Tensor) -> torch.Tensor:
+        (jv,) = torch.autograd.grad(jt_dummy @ v, dummy, retain_graph=True)
+        d_loc, d_log_scale = jv[..., 0], jv[..., 1]
+        m_jv = torch.stack(
+            [
+                c_loc * d_loc / sigma**2 + c_cross * d_log_scale / sigma,
+                c_cross * d_loc / sigma + c_scale * d_log_scale,
+            ],
+            dim=-1,
+        )
+        (fv,) = torch.autograd.grad((outputs * m_jv).sum(), th, retain_graph=True)
+        return fv / len(obs) + damping * v
+
+    return product
+
+
+@dataclass(frozen=True)
+class LineSearchResult:
+    """The accepted parameters (the start if no fraction was accepted) and how they were found.
+
+    Attributes:
+        theta: the new parameters.
+        fraction: the accepted fraction of the full step (0: rejected, θ unchanged).
+        kl: the mean KL from the start to ``theta``.
+        improvement: the surrogate's increase.
+    """
+
+    theta: torch.Tensor
+    fraction: float
+    kl: float
+    improvement: float
+
+
+def backtracking_line_search(
+    surrogate: Callable[[torch.Tensor], float],
+    kl: Callable[[torch.Tensor], float],
+    theta: torch.Tensor,
+    full_step: torch.Tensor,
+    expected_improvement: float,
+    max_kl: float,
+    backtracks: int = 10,
+    accept_ratio: float = 0.1,
+) -> LineSearchResult:
+    """Try ``θ + 2^{-k} full_step`` for k = 0, 1, …; accept the first whose KL from θ is at
+    most ``max_kl`` and whose surrogate gain is more than ``accept_ratio`` of the linear
+    prediction ``2^{-k} expected_improvement``."""
+    start = surrogate(theta)
+    if not expected_improvement > 0:
+        return LineSearchResult(theta, 0.0, 0.0, 0.0)
+    for k in range(backtracks):
+        fraction = 0.5**k
+        candidate = theta + fraction * full_step
+        divergence = kl(candidate)
+        gain = surrogate(candidate) - start
+        if divergence <= max_kl and gain > accept_ratio * fraction * expected_improvement:
+            return LineSearchResult(candidate, fraction, divergence, gain)
+    return LineSearchResult(theta, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class TrustRegionStep:
+    """One trust-region step of one seed.
+
+    Attributes:
+        theta: the new parameters.
+        gradient_norm: ‖∇L(θ)‖ of the surrogate at the start.
+        step_norm: ‖θ_new − θ‖.
+        kl: mean KL from the start to the new parameters.
+        fraction: the accepted fraction of the full step (0: no step).
+    """
+
+    theta: Array
+    gradient_norm: float
+    step_norm: float
+    kl: float
+    fraction: float
+
+
+def trust_region_step(
+    policy: Policy,
+    theta: Array,
+    obs: Array,
+    action: Array,
+    advantage: Array,
+    max_kl: float,
+    *,
+    damping: float = 0.01,
+    cg_iterations: int = 10,
+    backtracks: int = 10,
+    accept_ratio: float = 0.1,
+    old_log_prob: Array | None = None,
+) -> TrustRegionStep:
+    """A TRPO step of one seed's θ ``[d]`` on its batch of steps.
+
+    The importance ratio is taken against ``old_log_prob`` when given (LOGO's guidance step
+    uses π_k from before its improvement step), else against π_θ; the KL bound and the Fisher
+    matrix are always at θ.
+    """
+    theta_t = torch.from_numpy(np.ascontiguousarray(theta, dtype=np.float64))
+    obs_t, action_t = torch.from_numpy(obs), torch.from_numpy(action)
+    advantage_t = torch.from_numpy(advantage)
+    rows = np.zeros(len(obs), dtype=np.int64)
+
+    def log_prob(th: torch.Tensor) -> torch.Tensor:
+        return policy.log_prob(th[None], obs_t, action_t, rows)
+
+    with torch.no_grad():
+        fixed = torch.from_numpy(old_log_prob) if old_log_prob is not None else log_prob(theta_t)
+
+    def surrogate_t(th: torch.Tensor) -> torch.Tensor:
+        return (torch.exp(log_prob(th) - fixed) * advantage_t).mean()
+
+    th = theta_t.clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad(surrogate_t(th), th)
+    gradient_norm = float(grad.norm())
+    unchanged = TrustRegionStep(theta.copy(), gradient_norm, 0.0, 0.0, 0.0)
+    if not (np.isfinite(gradient_norm) and gradient_norm > 0):
+        return unchanged
+
+    fisher_vector = fisher_vector_product(policy, theta_t, obs_t, damping)
+    direction = conjugate_gradient(fisher_vector, grad, cg_iterations)
+    curvature = float(direction @ fisher_vector(direction))
+    if not (np.isfinite(curvature) and curvature > 0):
+        return unchanged
+    # ½ xᵀFx scaled to max_kl: the step to the boundary of the quadratic trust region.
+    full_step = direction * np.sqrt(2.0 * max_kl / curvature)
+
+    def surrogate(candidate: torch.Tensor) -> float:
+        with torch.no_grad():
+            return float(surrogate_t(candidate))
+
+    def kl(candidate: torch.Tensor) -> float:
+        with torch.no_grad():
+            return float(mean_kl(policy, theta_t, candidate, obs_t))
+
+    result = backtracking_line_search(
+        surrogate,
+        kl,
+        theta_t,
+        full_step,
+        float(grad @ full_step),
+        max_kl,
+        backtracks,
+        accept_ratio,
+    )
+    new_theta = result.theta.detach().numpy().copy()
+    return TrustRegionStep(
+        new_theta,
+        gradient_norm,
+        float(np.linalg.norm(new_theta - theta)),
+        result.kl,
+        result.fraction,
+    )
