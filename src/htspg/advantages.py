@@ -90,7 +90,7 @@ class ValueFunction:
             w_t = torch.from_numpy(w).requires_grad_(True)
             loss = (self._forward(w_t, obs_t) - target_t).pow(2).mean() + l2 * w_t.pow(2).sum()
             (grad,) = torch.autograd.grad(loss, w_t)
-            return float(loss), grad.numpy().astype(np.float64)
+            return float(loss.detach()), grad.numpy().astype(np.float64)
 
         result = scipy.optimize.minimize(
             loss_and_grad,

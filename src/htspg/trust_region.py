@@ -16,9 +16,10 @@ generalized.
 The KL that the line search bounds, between two members of a family:
 ``torch.distributions.kl_divergence`` where torch has it for the pair (Gaussian, Cauchy,
 Laplace, Gumbel); otherwise (Student-t, logistic, generalized Gaussian) a deterministic
-quadrature of ``E_p[log p − log q]``, the trapezoid rule in ``t`` with ``ε = sinh t``, which
-is accurate to about 1e-6 relative for the smooth families and 1e-2 for the generalized
-Gaussian's kink at the KL sizes a trust region allows (tests compare it with ``scipy``).
+quadrature of ``E_p[log p − log q]``: the trapezoid rule in ``t`` with ``ε = sinh t`` on 512
+nodes, accurate to about 1e-8 relative for the smooth families and about 1e-3 for the
+generalized Gaussian (whose log-density has a kink) at the KL sizes of a trust region, KL ≥
+1e-3 (tests compare it with ``scipy`` quadrature).
 """
 
 from __future__ import annotations
@@ -36,10 +37,11 @@ from htspg.distributions import Family
 from htspg.policies import Policy
 
 Array = NDArray[np.float64]
-QUANTILE_NODES = 64
 
 
-QUADRATURE_NODES = 128
+QUADRATURE_NODES = 512
+#: rows per quadrature chunk, bounding the memory of the [nodes, rows, act_dim] evaluation
+QUADRATURE_ROWS = 2048
 QUADRATURE_RANGE = 12.0
 FISHER_NODES = 6000
 FISHER_RANGE = 30.0
@@ -63,14 +65,6 @@ def _rule(family: Family, n: int, t_max: float) -> tuple[Array, Array]:
     return _sinh_rule(family.scipy_name, tuple(family.scipy_args), n, t_max)
 
 
-def family_kl(family: Family, p: Distribution, q: Distribution) -> torch.Tensor:
-    """KL(p ‖ q) elementwise for two distributions of ``family`` (closed form or quadrature)."""
-    try:
-        return kl_divergence(p, q)
-    except NotImplementedError:
-        return quadrature_kl(family, p, q)
-
-
 def quadrature_kl(
     family: Family, p: Distribution, q: Distribution, nodes: int = QUADRATURE_NODES
 ) -> torch.Tensor:
@@ -82,8 +76,10 @@ def quadrature_kl(
     return ((p.log_prob(points) - q.log_prob(points)) * torch.from_numpy(weight).view(shape)).sum(0)
 
 
-@functools.cache
-def _fisher_constants(family: Family) -> tuple[float, float, float]:
+_FISHER_CONSTANTS: dict[tuple[str, tuple[float, ...]], tuple[float, float, float]] = {}
+
+
+def _compute_fisher_constants(family: Family) -> tuple[float, float, float]:
     eps, weight = _rule(family, FISHER_NODES, FISHER_RANGE)
     x = torch.from_numpy(eps).requires_grad_(True)
     log_f = family.distribution(torch.zeros_like(x), torch.ones_like(x)).log_prob(x)
@@ -101,17 +97,34 @@ def _fisher_constants(family: Family) -> tuple[float, float, float]:
 def fisher_constants(family: Family) -> tuple[float, float, float]:
     """``(c_μ, c_×, c_σ)``: the Fisher information of ``family`` at scale 1 in the coordinates
     (location, log scale): ``E[s_μ²]``, ``E[s_μ s_logσ]``, ``E[s_logσ²]``."""
-    return _fisher_constants(family)
+    key = (family.name, tuple(family.scipy_args))
+    if key not in _FISHER_CONSTANTS:
+        _FISHER_CONSTANTS[key] = _compute_fisher_constants(family)
+    return _FISHER_CONSTANTS[key]
 
 
 def mean_kl(
     policy: Policy, theta_old: torch.Tensor, theta: torch.Tensor, obs: torch.Tensor
 ) -> torch.Tensor:
-    """``mean_s Σ_dims KL(π_old(·|s) ‖ π_θ(·|s))`` over the rows of ``obs`` (one seed's θ)."""
+    """``mean_s Σ_dims KL(π_old(·|s) ‖ π_θ(·|s))`` over the rows of ``obs`` (one seed's θ).
+
+    A quadrature KL is evaluated in chunks of :data:`QUADRATURE_ROWS` rows.
+    """
     rows = np.zeros(len(obs), dtype=np.int64)
     p = policy.distribution(theta_old.detach()[None], obs, rows)
     q = policy.distribution(theta[None], obs, rows)
-    return family_kl(policy.family, p, q).sum(-1).mean()
+    try:
+        return kl_divergence(p, q).sum(-1).mean()
+    except NotImplementedError:
+        pass
+    total = obs.new_zeros(())
+    for start in range(0, len(obs), QUADRATURE_ROWS):
+        chunk = obs[start : start + QUADRATURE_ROWS]
+        sub = rows[: len(chunk)]
+        p = policy.distribution(theta_old.detach()[None], chunk, sub)
+        q = policy.distribution(theta[None], chunk, sub)
+        total = total + quadrature_kl(policy.family, p, q).sum()
+    return total / len(obs)
 
 
 def conjugate_gradient(

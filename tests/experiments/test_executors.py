@@ -225,29 +225,68 @@ def test_killed_ray_worker_is_retried_and_nothing_is_duplicated(
     assert folder_contents(tmp_path) == long_reference
 
 
+def _pool_workers(parent: int) -> list[int]:
+    """The live process-pool workers (``spawn_main`` children) of process ``parent``."""
+    workers = []
+    for pid in _processes(sys.executable.encode()):
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+            state, ppid = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[:2]
+        except OSError:
+            continue
+        if b"spawn_main" in cmdline and ppid == str(parent) and state != "Z":
+            workers.append(pid)
+    return workers
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def test_killed_pool_worker_resumes_from_checkpoint(
     long_reference: dict[str, Any], tmp_path: Path
 ) -> None:
     grid = Grid.from_dict(LONG)
     jobs = grid.expand(tmp_path)
     thread, box = _run_in_thread(lambda: ProcessExecutor(workers=2).run(jobs, progress=False))
-    parent = os.getpid()
-
-    def pool_worker() -> list[int]:
-        workers = [
-            pid
-            for pid in _processes(sys.executable.encode())
-            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
-            and Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1] == str(parent)
-        ]
-        return workers[:1]
-
-    _kill_mid_run(jobs[0].seed_dirs()[0], pool_worker)
+    _kill_mid_run(jobs[0].seed_dirs()[0], lambda: _pool_workers(os.getpid())[:1])
     thread.join(timeout=120)
     assert not thread.is_alive() and "error" not in box, box.get("error")
     assert [r.status for r in box["results"]] == ["done", "done"]
     assert_every_iteration_once(tmp_path, grid)
     assert folder_contents(tmp_path) == long_reference
+
+
+def test_killed_sweep_command_leaves_no_workers_and_resumes(
+    long_reference: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from htspg.cli import main
+
+    grid_file = tmp_path / "grid.json"
+    grid_file.write_text(json.dumps(LONG))
+    out = tmp_path / "runs"
+    command = ["sweep", str(grid_file), "--out", str(out)]
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "htspg.cli", *command, "--executor", "process", "--workers", "2"],
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        workers = _wait_for(lambda: _pool_workers(driver.pid), 60, "the pool's workers")
+        _kill_mid_run(Grid.from_dict(LONG).expand(out)[0].seed_dirs()[0], lambda: [driver.pid])
+    finally:
+        driver.kill()
+        driver.wait(timeout=30)
+    _wait_for(lambda: not any(_alive(pid) for pid in workers), 10, "orphaned workers to exit")
+    assert main([*command, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["counts"]["failed"] == 0 and report["counts"]["done"] >= 1
+    assert_every_iteration_once(out, Grid.from_dict(LONG))
+    assert folder_contents(out) == long_reference
 
 
 def test_sweep_command_json_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -1,0 +1,107 @@
+"""Throughput of the training loop on Sparse Hopper against bare Gymnasium Hopper-v5, in one run.
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/hopper_throughput.py
+
+Measures environment steps simulated per second of
+
+- the training loop: RPG iterations through the library (batched rollout of B copies with an
+  MLP 64-64 Cauchy policy with learned log-scale, then the eq. 9 gradient by one autograd pass
+  and the parameter update), all steps counted;
+- the reference: ``gymnasium.make("Hopper-v5")`` stepped with ``action_space.sample()``
+  actions, reset on termination or truncation (no policy, no learning);
+
+alternating the two in rounds so that both see the same machine load, and prints the ratio
+(issue 5's bar: the training loop reaches at least 70% of the reference). Single core: torch
+and BLAS use one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+import htspg  # noqa: E402, F401  (registers the environments)
+from htspg.algorithms import RPG, Sampler  # noqa: E402
+from htspg.distributions import make_family  # noqa: E402
+from htspg.envs import make_task  # noqa: E402
+from htspg.policies import MLPLocation, Policy  # noqa: E402
+
+
+class TrainingLoop:
+    """RPG on Sparse Hopper with an MLP Cauchy policy, B trajectories per iteration."""
+
+    def __init__(self, batch_size: int, seed: int = 0) -> None:
+        task = make_task("hopper")
+        location = MLPLocation(task.obs_dim, task.act_dim, (64, 64))
+        self.policy = Policy(make_family("cauchy"), location, 0.3, learn_scale=True)
+        rng = np.random.default_rng(seed)
+        self.state = {"theta": self.policy.initial_params(rng)[None]}
+        self.sampler = Sampler(task, self.policy, [rng], batch_size, 0.99)
+        self.algo = RPG(lr=1e-5)
+
+    def run(self, seconds: float) -> tuple[int, float]:
+        """Iterate for about ``seconds``; return env steps and elapsed time."""
+        steps, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            self.state, stats = self.algo.iterate(self.state, self.sampler)
+            steps += int(stats.env_steps.sum())
+        return steps, time.perf_counter() - start
+
+
+class BareGymnasium:
+    """``gymnasium.make("Hopper-v5")`` with random actions."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.env = gym.make("Hopper-v5")
+        self.env.reset(seed=seed)
+        self.env.action_space.seed(seed)
+
+    def run(self, seconds: float) -> tuple[int, float]:
+        """Step for about ``seconds``; return env steps and elapsed time."""
+        env, steps, start = self.env, 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            for _ in range(100):
+                _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                if terminated or truncated:
+                    env.reset()
+            steps += 100
+        return steps, time.perf_counter() - start
+
+
+def main() -> None:
+    """Alternate the two measurements for a few rounds and print steps/s and the ratio."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--batch-size", type=int, default=16, help="trajectories per iteration")
+    parser.add_argument("--rounds", type=int, default=4)
+    parser.add_argument("--seconds", type=float, default=10.0, help="per measurement per round")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    loop, bare = TrainingLoop(args.batch_size), BareGymnasium()
+    loop.run(1.0)  # warm-up: imports, first allocations
+    bare.run(1.0)
+    totals = {"loop": [0, 0.0], "bare": [0, 0.0]}
+    for _ in range(args.rounds):
+        for name, bench in (("loop", loop), ("bare", bare)):
+            steps, dt = bench.run(args.seconds)
+            totals[name][0] += steps
+            totals[name][1] += dt
+    rate = {name: steps / dt for name, (steps, dt) in totals.items()}
+    labels = {
+        "loop": f"training loop (RPG, MLP Cauchy, B={args.batch_size})",
+        "bare": "bare gymnasium Hopper-v5, random actions",
+    }
+    print(f"{'measurement':<50} {'env steps':>10} {'seconds':>8} {'steps/s':>9}")
+    for name, (steps, dt) in totals.items():
+        print(f"{labels[name]:<50} {steps:>10d} {dt:>8.1f} {rate[name]:>9.0f}")
+    print(f"ratio training loop / bare gymnasium: {rate['loop'] / rate['bare']:.0%} (bar: 70%)")
+
+
+if __name__ == "__main__":
+    main()
