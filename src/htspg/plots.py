@@ -40,7 +40,7 @@ def plot_learning_curves(
     """
     envs = envs or {}
     n = len(panels)
-    fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 6.4), squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 7.0), squeeze=False, layout="constrained")
     for col, (task, curves_list) in enumerate(panels.items()):
         for curves in curves_list:
             for row, values in enumerate((curves.success, curves.returns)):
@@ -57,7 +57,11 @@ def plot_learning_curves(
             ax.set_xlabel("environment steps simulated (all batches)")
             ax.grid(alpha=0.3)
             ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
-        top.legend(fontsize=8, loc="best")
+    # one legend for the figure, below the panels, from the panel with the most curves
+    handles, labels = max(
+        (ax.get_legend_handles_labels() for ax in axes[0]), key=lambda h: len(h[1])
+    )
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=9)
     label = "mean" if statistic == "mean" else "interquartile mean"
     fig.suptitle(f"{label} over seeds, 95% bootstrap interval")
     buf = io.BytesIO()

@@ -9,9 +9,9 @@ backtracking until the exact KL bound holds and the surrogate improves enough.
 The Fisher matrix is exact for every family: ``F = mean_s J_sᵀ M_s J_s`` with ``J_s`` the
 Jacobian of (μ_θ(s), log σ_θ) and ``M_s`` the family's Fisher information in those
 coordinates — ``[[c_μ/σ², c_×/σ], [c_×/σ, c_σ]]`` per action dimension, the constants
-computed once per family by quadrature of its standard score (Gaussian 1, 0, 2; Cauchy ½, 0,
-½; tests check the others). This is LOGO's analytic Fisher-vector product for the Gaussian,
-generalized.
+computed once per family by quadrature of its standard score, to 1e-5 relative or better
+(Gaussian 1, 0, 2; Cauchy ½, 0, ½; tests check every family against its closed form). This
+is LOGO's analytic Fisher-vector product for the Gaussian, generalized.
 
 The KL that the line search bounds, between two members of a family:
 ``torch.distributions.kl_divergence`` where torch has it for the pair (Gaussian, Cauchy,

@@ -7,6 +7,7 @@ from typing import Any
 
 from htspg.algorithms.base import Algorithm, IterationStats, Sampler, State
 from htspg.algorithms.htspg import HTSPG, htspg_direction
+from htspg.algorithms.logo import LOGO, delta_schedule
 from htspg.algorithms.momentum import Momentum, momentum_direction
 from htspg.algorithms.rpg import RPG, rpg_update
 from htspg.algorithms.storm_pg import StormPG, storm_direction
@@ -19,6 +20,7 @@ ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
     "momentum": Momentum,
     "storm-pg": StormPG,
     "trpo": TRPO,
+    "logo": LOGO,
 }
 
 #: the hyperparameters each algorithm takes from a training config
@@ -30,6 +32,7 @@ HYPERPARAMETERS: dict[str, tuple[str, ...]] = {
     # TRPO's trust-region settings (max_kl, damping, λ, …) keep their SPEC §4 defaults; its
     # horizon defaults to the task's episode length, not the random-horizon mean.
     "trpo": ("gamma",),
+    "logo": ("gamma",),
 }
 
 
@@ -47,11 +50,13 @@ __all__ = [
     "RPG",
     "Algorithm",
     "IterationStats",
+    "LOGO",
     "Momentum",
     "Sampler",
     "StormPG",
     "State",
     "TRPO",
+    "delta_schedule",
     "htspg_direction",
     "make_algorithm",
     "momentum_direction",

@@ -111,3 +111,9 @@ def late_fluctuation(curves: SeedCurves, fraction: float = 0.5) -> Array:
         tail = y[int(len(y) * (1.0 - fraction)) :]
         out[i] = float(np.std(tail)) if len(tail) else np.nan
     return out
+
+
+def proportion_ci(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a proportion (sensible at 0/n and n/n, unlike a bootstrap)."""
+    ci = scipy.stats.binomtest(successes, trials).proportion_ci(confidence, method="wilson")
+    return float(ci.low), float(ci.high)

@@ -23,8 +23,8 @@ class TrainConfig:
     """Everything that determines a training run.
 
     Attributes:
-        env: task name (``mario``, ``pmc``, ``pendulum``) or Gymnasium id.
-        algo: algorithm (``htspg``, ``rpg``, ``momentum``).
+        env: task name (``mario``, ``pmc``, ``pendulum``, ``hopper``) or Gymnasium id.
+        algo: algorithm (``htspg``, ``rpg``, ``momentum``, ``storm-pg``, ``trpo``, ``logo``).
         policy: policy family (``gaussian``, ``cauchy``, ``laplace``, ``student-t``,
             ``logistic``, ``gen-gaussian``, ``gumbel``).
         seeds: the seeds; they step together, each with its own random streams.
@@ -168,6 +168,12 @@ DEFAULTS: list[tuple[tuple[str | None, str | None, str | None], dict[str, Any]]]
         ("pendulum", None, None),
         {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"},
     ),
+    # Hopper: an MLP 64-64 location (SPEC §2); TRPO and LOGO as in LOGO's code: a learned
+    # state-independent log-scale starting at σ = 1, and up to 20 000 steps an iteration
+    # (20 episodes of at most 1000 steps).
+    (("hopper", None, None), {"location": "mlp"}),
+    (("hopper", "trpo", None), {"learn_sigma": True, "sigma": 1.0, "batch_size": 20}),
+    (("hopper", "logo", None), {"learn_sigma": True, "sigma": 1.0, "batch_size": 20}),
 ]
 
 

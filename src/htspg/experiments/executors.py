@@ -23,7 +23,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar, TextIO
 
@@ -398,7 +398,8 @@ class RayExecutor(Executor):
             return out
         except BaseException:
             for ref in waiting:
-                ray.cancel(ref, force=True)
+                with suppress(Exception):  # never hide the error that got us here
+                    ray.cancel(ref, force=True)
             raise
         finally:
             if started_here:

@@ -15,6 +15,7 @@ from htspg.experiments.aggregate import (
     bootstrap_ci,
     late_fluctuation,
     load_curves,
+    proportion_ci,
     steps_to_threshold,
 )
 from htspg.experiments.config import make_config
@@ -130,10 +131,25 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
                 "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
                 "steps_to_threshold": [None if np.isnan(x) else float(x) for x in reach],
                 "late_fluctuation": _mean_ci(late_fluctuation(curves).tolist()),
+                # the fraction of seeds whose final policy mostly succeeds (PMC: mostly
+                # reaches the 500 goal) and, where the task has a trap, mostly falls into it
+                "seeds_mostly_successful": _seed_fraction(curves.summaries, "final_success_rate"),
+                **(
+                    {
+                        "seeds_mostly_trapped": _seed_fraction(
+                            curves.summaries, "final_near_goal_rate"
+                        )
+                    }
+                    if "final_near_goal_rate" in curves.summaries[0]
+                    else {}
+                ),
                 "threshold": figure.threshold,
                 "env_steps_per_seed": _mean_ci([s["env_steps"] for s in curves.summaries]),
                 "wall_s_max": max(s["wall_s"] for s in curves.summaries),
-                "seeds": curves.summaries,
+                "seeds": [
+                    {k: v for k, v in summary.items() if k != "theta"}
+                    for summary in curves.summaries
+                ],
             }
         )
     plot_learning_curves(panels, out / f"{figure.name}.png", envs=panel_envs)
@@ -151,3 +167,14 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
 def _mean_ci(values: list[float]) -> dict[str, Any]:
     point, lo, hi = bootstrap_ci(np.asarray(values, dtype=np.float64))
     return {"mean": float(point), "ci95": [float(lo), float(hi)]}
+
+
+def _seed_fraction(summaries: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    """The fraction of seeds whose ``key`` is at least 0.5, with its Wilson interval."""
+    hits = sum(s[key] >= 0.5 for s in summaries)
+    return {
+        "fraction": hits / len(summaries),
+        "seeds": hits,
+        "of": len(summaries),
+        "ci95": list(proportion_ci(hits, len(summaries))),
+    }
