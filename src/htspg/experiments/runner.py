@@ -226,8 +226,12 @@ def train(
     groups: dict[int, list[SeedRun]] = {}
     for run in pending:
         groups.setdefault(run.iteration, []).append(run)
-    total = sum(config.iterations - it for it in groups)
-    bar = _progress_bar(total, f"{comp.task.name} {config.algo}-{config.policy}", progress, stream)
+    if config.max_env_steps:  # a step budget: the bar counts environment steps of all seeds
+        total = sum(max(0, config.max_env_steps - r.env_steps) for r in pending)
+    else:
+        total = sum(config.iterations - it for it in groups)  # one update per group iteration
+    desc = f"{comp.task.name} {config.algo}-{config.policy}"
+    bar = _progress_bar(total, desc, "steps" if config.max_env_steps else "it", progress, stream)
     try:
         for _, group in sorted(groups.items()):
             _run_group(config, comp, group, bar)
@@ -265,13 +269,14 @@ def _write_config(run: SeedRun, config: TrainConfig, comp: Components) -> None:
     )
 
 
-def _progress_bar(total: int, desc: str, enabled: bool, stream: TextIO | None) -> Any:
+def _progress_bar(total: int, desc: str, unit: str, enabled: bool, stream: TextIO | None) -> Any:
     from tqdm import tqdm
 
     return tqdm(
         total=total,
         desc=desc,
-        unit="it",
+        unit=unit,
+        unit_scale=unit == "steps",
         file=stream or sys.stderr,
         disable=not enabled,
         dynamic_ncols=True,
@@ -380,7 +385,15 @@ def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar:
             for j, i in enumerate(evaluated):
                 members[i].rows[-1].update(_eval_columns(task, ev, j))
             bar.set_postfix(eval_success=f"{ev.success_rate.mean():.2f}", refresh=False)
-        bar.update(1)
+        if config.max_env_steps:
+            bar.update(
+                sum(
+                    min(int(n), max(0, config.max_env_steps - (r.env_steps - int(n))))
+                    for r, n in zip(members, stats.env_steps, strict=True)
+                )
+            )
+        else:
+            bar.update(1)
         if done.any():
             _finalize(config, comp, [r for r, d in zip(members, done, strict=True) if d], columns)
             keep = np.flatnonzero(~done)
