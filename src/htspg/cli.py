@@ -204,6 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_executor_arguments(s)
     s.add_argument("--json", action="store_true", help="print one JSON object with the results")
+
+    from htspg.demos import add_demos_parser
+
+    add_demos_parser(sub)
     return parser
 
 
@@ -239,6 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "demo": _demo,
             "reproduce": _reproduce,
             "tune": _tune,
+            "demos": _demos,
             "sweep": _sweep,
         }[args.command](args)
     except HtspgError as exc:
@@ -396,6 +401,12 @@ def _tune(args: argparse.Namespace) -> int:
     for key, entry in record["entries"].items():
         print(f"{key}: {entry['chosen']}", file=sys.stderr)
     return 0
+
+
+def _demos(args: argparse.Namespace) -> int:
+    from htspg.demos import run_demos_command
+
+    return run_demos_command(args)
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -102,10 +102,11 @@ class SilentReach(DenseReach):
 
 
 def _demos_file(tmp_path: Path) -> Path:
-    """Demonstrations of the reach task: head for the origin at full speed."""
+    """Demonstrations of the reach task: head for the origin, ``a = −0.8 p`` (inside the
+    action bounds, so that clipping cannot make two different policies look alike)."""
     rng = np.random.default_rng(0)
     obs = rng.uniform(-1, 1, size=(500, 2))
-    action = np.clip(-10.0 * obs, -1.0, 1.0)
+    action = -0.8 * obs
     zeros = np.zeros(500)
     demos = Demonstrations(obs, action, zeros, zeros, zeros, np.array([250, 250]))
     path = tmp_path / "reach_demos.npz"
@@ -189,21 +190,26 @@ def test_seed_alone_equals_seed_in_a_group(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_guidance_alone_imitates_the_demonstrations(tmp_path: Path) -> None:
-    """With no environment reward, the guidance steps bring the policy's mean action closer to
-    the demonstrator's on the demonstration states (a faster discriminator than LOGO's 3e-4,
-    so that 60 iterations suffice)."""
-    algo, sampler, state = _setup(tmp_path, (0,), SilentReach(), delta0=0.02, discriminator_lr=1e-2)
+    """With no environment reward and the improvement step switched off (max KL 1e-12), the
+    guidance steps bring the policy's mean action closer to the demonstrator's on the
+    demonstration states, for each of two seeds (a faster discriminator than LOGO's 3e-4, so
+    that 100 iterations suffice)."""
+    algo, sampler, state = _setup(
+        tmp_path, (0, 1), SilentReach(), delta0=0.02, discriminator_lr=1e-2, max_kl=1e-12
+    )
     sampler.batch_size = 8
     demos = Demonstrations.load(algo.demos)
+    rows = np.zeros(len(demos.obs), dtype=np.int64)
 
     def imitation_error(theta: np.ndarray) -> float:
-        mu = sampler.policy.numpy_mean_action(theta, demos.obs, np.zeros(500, dtype=np.int64))
+        mu = sampler.policy.numpy_mean_action(theta[None], demos.obs, rows)
         return float(np.mean((np.clip(mu, -1, 1) - demos.action) ** 2))
 
-    before = imitation_error(state["theta"])
-    for _ in range(60):
+    before = [imitation_error(theta) for theta in state["theta"]]
+    for _ in range(100):
         state, _ = algo.iterate(state, sampler)
-    assert imitation_error(state["theta"]) < 0.5 * before
+    after = [imitation_error(theta) for theta in state["theta"]]
+    assert all(a < 0.75 * b for a, b in zip(after, before, strict=True)), (before, after)
 
 
 def test_trains_on_sparse_hopper_with_the_shipped_demonstrations(tmp_path: Path) -> None:

@@ -260,7 +260,7 @@ def test_make_algorithm_picks_its_hyperparameters() -> None:
     assert isinstance(momentum, Momentum) and (momentum.lr, momentum.beta) == (0.3, 0.5)
     rpg = make_algorithm("rpg", **hyper)
     assert isinstance(rpg, RPG) and rpg.lr == 0.3
-    with pytest.raises(HtspgError, match="htspg, momentum"):
+    with pytest.raises(HtspgError, match="allowed: htspg, logo, momentum"):
         make_algorithm("adam", lr=1.0)
 
 
