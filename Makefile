@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-slow lint bench clean
+.PHONY: demo test test-slow lint bench render-deps clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,13 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py
+
+# What `htspg render` and `htspg reproduce hopper-snapshots` need: OSMesa for MuJoCo's
+# offscreen rendering on the CPU (Debian's libosmesa6; run as root) and imageio's ffmpeg
+# plugin for .mp4 (GIFs need only Pillow).
+render-deps: $(STAMP)
+	apt-get install -y libosmesa6 || (apt-get update && apt-get install -y libosmesa6)
+	$(BIN)/python -m pip install --quiet imageio-ffmpeg
 
 clean:
 	rm -rf $(VENV) runs build src/*.egg-info

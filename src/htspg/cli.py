@@ -130,6 +130,26 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--max-env-steps", type=int, help="stop each seed once it has simulated this many steps"
     )
+    t.add_argument("--max-kl", type=_float, help="TRPO/LOGO trust-region KL bound (0.01)")
+    t.add_argument("--delta0", type=_float, help="LOGO's initial guidance KL bound δ0 (0.01)")
+    t.add_argument("--demos", help="demonstrations file (default: the packaged Hopper ones)")
+    t.add_argument(
+        "--min-batch-steps",
+        type=int,
+        help="TRPO/LOGO: draw batches of B trajectories until a seed has this many steps",
+    )
+    t.add_argument(
+        "--bc-warm-start",
+        action="store_true",
+        default=None,
+        help="start from a behaviour-cloning fit of the demonstrations",
+    )
+    t.add_argument("--bc-steps", type=int, help="Adam steps of the BC warm start (300)")
+    t.add_argument(
+        "--guidance",
+        type=_float,
+        help="HT-SPG: initial weight of the discriminator reward -log D (0: none)",
+    )
     t.add_argument("--out", default="runs", help="output folder (default runs)")
     t.add_argument("--restart", action="store_true", help="ignore existing checkpoints, start over")
     t.add_argument("--json", action="store_true", help="print one JSON object with the results")
@@ -170,6 +190,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("figure", help="parametrization, sparse-1d, demo or all")
     r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
     r.add_argument("--quick", action="store_true", help="a quarter of the step budget")
+    r.add_argument(
+        "--with-peers",
+        action="store_true",
+        help="add Stable-Baselines3 PPO and SAC (default hyperparameters, the panel's step "
+        "budget) to the sparse 1-D panels; needs htspg[peers]",
+    )
     r.add_argument("--out", default="runs/reproduce", help="output folder")
     r.add_argument(
         "--seeds-per-job",
@@ -189,6 +215,20 @@ def build_parser() -> argparse.ArgumentParser:
     tn.add_argument("figure", help="parametrization or sparse-1d")
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     _add_executor_arguments(tn)
+
+    rd = sub.add_parser(
+        "render",
+        help="render a Sparse Hopper run's final policy to a GIF or MP4",
+        description="Play one evaluation episode of a Sparse Hopper run's final stochastic "
+        "policy and write it as a video, rendered offscreen on the CPU (MUJOCO_GL=osmesa; "
+        "needs libosmesa6: make render-deps).",
+    )
+    rd.add_argument("run_dir", help="a seed folder, or a folder holding seed_* (the first)")
+    rd.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
+    rd.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    rd.add_argument("--size", type=_positive_int, default=240, help="frame width/height px")
+    rd.add_argument("--fps", type=_positive_int, default=25, help="frames per second")
+    rd.add_argument("--every", type=_positive_int, default=2, help="render every N-th step")
 
     s = sub.add_parser(
         "sweep",
@@ -242,6 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "list": _list,
             "demo": _demo,
             "reproduce": _reproduce,
+            "render": _render,
             "tune": _tune,
             "demos": _demos,
             "sweep": _sweep,
@@ -288,6 +329,13 @@ def _train(args: argparse.Namespace) -> int:
         horizon=args.horizon,
         weight_clip=args.weight_clip,
         eval_every_steps=args.eval_every_steps,
+        max_kl=args.max_kl,
+        delta0=args.delta0,
+        demos=args.demos,
+        min_batch_steps=args.min_batch_steps,
+        bc_warm_start=args.bc_warm_start,
+        bc_steps=args.bc_steps,
+        guidance=args.guidance,
         tag=args.tag,
     )
     result = train(config, args.out, restart=args.restart)
@@ -377,6 +425,15 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
+    if args.with_peers:
+        from htspg.experiments.peers import require_sb3, with_peers
+
+        require_sb3()
+        peered = [with_peers(fig) for fig in figures]
+        for fig, new in zip(figures, peered, strict=True):
+            if new is fig:
+                print(f"note: {fig.name} has no sparse 1-D task panel; no peers", file=sys.stderr)
+        figures = peered
     executor = make_executor(args.executor, args.workers, args.address)
     seeds = _seed_list(args.seeds)
     if len(seeds) < 10:
@@ -388,6 +445,23 @@ def _reproduce(args: argparse.Namespace) -> int:
         run_figure(fig, out, seeds=seeds, executor=executor, seeds_per_job=args.seeds_per_job)
         print(f"wrote {out / (fig.name + '.png')} and {out / (fig.name + '.md')}", file=sys.stderr)
         print((out / f"{fig.name}.md").read_text())
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    from htspg.render import play, write_video
+
+    if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
+        raise HtspgError(f"--out {args.out} must end in .gif or .mp4")
+    episode = play(args.run_dir, seed=args.seed, every=args.every, size=args.size)
+    path = write_video(episode.frames, args.out, fps=args.fps)
+    print(
+        f"wrote {path}: {len(episode.frames)} frames, {episode.steps} steps survived, "
+        f"sparse return {episode.sparse_return:g}"
+    )
     return 0
 
 

@@ -14,6 +14,8 @@ import numpy as np  # noqa: E402
 from htspg.experiments.aggregate import SeedCurves, bootstrap_ci, steps_to_threshold  # noqa: E402
 from htspg.experiments.store import atomic_write_bytes, atomic_write_text  # noqa: E402
 
+Array = np.ndarray
+
 TASK_TITLES = {
     "mario": "1D Mario",
     "pmc": "Pathological Mountain Car",
@@ -64,6 +66,54 @@ def plot_learning_curves(
     fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=9)
     label = "mean" if statistic == "mean" else "interquartile mean"
     fig.suptitle(f"{label} over seeds, 95% bootstrap interval")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+#: Sparse Hopper's evaluation columns plotted by :func:`plot_metric_curves`, with axis labels
+HOPPER_METRICS = {
+    "eval_mean_return": "sparse return (steps with x − x_init > 2)",
+    "eval_dense_reward_rate": "dense return (Hopper-v5 reward)",
+    "eval_episode_length": "steps survived per episode",
+    "eval_forward_distance_rate": "forward distance (final x − initial x)",
+}
+
+
+def plot_metric_curves(
+    curves: dict[str, tuple[Array, dict[str, Array]]],
+    path: Path,
+    metrics: dict[str, str],
+    title: str,
+) -> None:
+    """One panel per metric against environment steps, one line per configuration.
+
+    ``curves`` maps a label to ``(steps, {metric: values[n_seeds, n_grid]})``; lines are the
+    mean over seeds, bands its 95% bootstrap interval.
+    """
+    n = len(metrics)
+    cols = 2 if n > 1 else 1
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False, layout="constrained"
+    )
+    for k, (metric, ylabel) in enumerate(metrics.items()):
+        ax = axes[k // cols, k % cols]
+        for label, (steps, values) in curves.items():
+            point, lo, hi = bootstrap_ci(values[metric])
+            n_seeds = len(values[metric])
+            (line,) = ax.plot(steps, point, label=f"{label} (n={n_seeds})")
+            ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_ylabel(ylabel)
+        ax.set_xlabel("environment steps simulated (all batches)")
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    for k in range(n, rows * cols):
+        axes[k // cols, k % cols].set_visible(False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(3, len(labels)), fontsize=9)
+    fig.suptitle(f"{title}: mean over seeds, 95% bootstrap interval")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)

@@ -25,15 +25,19 @@ ALGORITHMS: dict[str, Callable[..., Algorithm]] = {
 
 #: the hyperparameters each algorithm takes from a training config
 HYPERPARAMETERS: dict[str, tuple[str, ...]] = {
-    "htspg": ("lr", "beta", "independent_batches"),
+    "htspg": ("lr", "beta", "independent_batches", "guidance", "demos"),
     "rpg": ("lr",),
     "momentum": ("lr", "beta"),
     "storm-pg": ("lr", "alpha", "initial_batch_size", "horizon", "weight_clip", "gamma"),
-    # TRPO's trust-region settings (max_kl, damping, λ, …) keep their SPEC §4 defaults; its
+    # TRPO's other trust-region settings (damping, λ, …) keep their SPEC §4 defaults; its
     # horizon defaults to the task's episode length, not the random-horizon mean.
-    "trpo": ("gamma",),
-    "logo": ("gamma",),
+    "trpo": ("gamma", "max_kl", "min_batch_steps"),
+    "logo": ("gamma", "max_kl", "min_batch_steps", "delta0", "demos"),
 }
+
+#: Stable-Baselines3 peers with their default hyperparameters: not :class:`Algorithm` s, trained
+#: by their own loop (:mod:`htspg.experiments.peers`, the optional extra ``htspg[peers]``)
+PEER_ALGORITHMS: tuple[str, ...] = ("sb3-ppo", "sb3-sac")
 
 
 def make_algorithm(name: str, **hyper: Any) -> Algorithm:
@@ -52,6 +56,7 @@ __all__ = [
     "IterationStats",
     "LOGO",
     "Momentum",
+    "PEER_ALGORITHMS",
     "Sampler",
     "StormPG",
     "State",

@@ -3,7 +3,8 @@
 Each iteration, per seed, following LOGO's code (``update_params`` and ``main_loop`` of
 ``logo/run_logo.py``; notes/baselines.md §3):
 
-1. B fixed-horizon trajectories at θ_k; δ_k from the schedule (:func:`delta_schedule`).
+1. B fixed-horizon trajectories at θ_k (or chunks of B up to ``min_batch_steps``); δ_k from
+   the schedule (:func:`delta_schedule`).
 2. The guidance reward ``−log D(s, a)`` of every step under the current discriminator; GAE
    advantages (standardized) of the environment reward with the value network and of the
    guidance reward with a second value network.
@@ -30,7 +31,7 @@ import torch
 
 from htspg.advantages import ValueFunction
 from htspg.algorithms.base import Array, IterationStats, Sampler, State
-from htspg.algorithms.trpo import TRPO, SeedBatch, seed_batches
+from htspg.algorithms.trpo import TRPO, SeedBatch
 from htspg.discriminator import AdamState, Discriminator, adam_step
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
@@ -174,10 +175,10 @@ class LOGO(TRPO):
         demo_pairs = self.demonstration_pairs(task)
         new = {k: v.copy() for k, v in self._initialize(state, sampler, vf, disc).items()}
         theta = state["theta"]
-        batch = self.draw_batch(theta, sampler)
-        average_return = batch.per_seed(batch.episode_return)
+        batch, seeds_data = self.draw_batch(theta, sampler)
+        average_return = [float(np.mean(d.episode_return)) for d in seeds_data]
         grad_norm = np.zeros(len(theta))
-        for s, data in enumerate(seed_batches(batch)):
+        for s, data in enumerate(seeds_data):
             delta, new["history"][s] = delta_schedule(
                 float(new["delta"][s]),
                 new["history"][s],
@@ -226,8 +227,8 @@ class LOGO(TRPO):
                 new["theta"][s] = guided.theta
             new["iteration"][s] += 1
         stats = IterationStats(
-            env_steps=batch.steps_per_seed(),
-            trajectories=np.full(len(theta), sampler.batch_size),
+            env_steps=np.array([d.steps for d in seeds_data], dtype=np.int64),
+            trajectories=np.array([len(d.lengths) for d in seeds_data], dtype=np.int64),
             batch=batch,
             estimate_norm=grad_norm,
             direction_norm=np.linalg.norm(new["theta"] - theta, axis=1),

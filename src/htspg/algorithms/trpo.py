@@ -1,6 +1,9 @@
 """TRPO (Schulman et al. 2015) with GAE and a fitted value network (SPEC §4 ``trpo``).
 
-Each iteration, per seed: B fixed-horizon trajectories at θ_k; GAE (γ 0.99, λ 0.95) with the
+Each iteration, per seed: B fixed-horizon trajectories at θ_k — or, with ``min_batch_steps``,
+successive chunks of B until the seed has simulated at least that many steps (LOGO's ≥ 20 000
+steps an iteration); each seed draws its chunks from its own generator, so seeds may end an
+iteration with different numbers of trajectories; GAE (γ 0.99, λ 0.95) with the
 current value network, advantages standardized; the value network refitted to the GAE
 returns (L-BFGS, 25 iterations, L2 1e-3, as LOGO's TRPO); then one trust-region step
 (conjugate gradient 10 iterations, damping 0.01, backtracking under max KL 0.01).
@@ -18,27 +21,68 @@ import numpy as np
 
 from htspg.advantages import ValueFunction, gae, standardize
 from htspg.algorithms.base import Algorithm, Array, IterationStats, Sampler, State
-from htspg.rollout import Batch
+from htspg.rollout import Batch, draw_noise, rollout
 from htspg.trust_region import TrustRegionStep, trust_region_step
 
 
 @dataclass(frozen=True)
 class SeedBatch:
-    """One seed's steps of a batch, with its trajectory lengths."""
+    """One seed's steps of a batch, with its trajectory lengths and returns."""
 
     obs: Array
     action: Array
     reward: Array
     lengths: np.ndarray
+    episode_return: Array
+
+    @property
+    def steps(self) -> int:
+        """Environment steps of this seed's trajectories."""
+        return len(self.reward)
+
+    def concat(self, other: SeedBatch) -> SeedBatch:
+        """This seed's trajectories followed by ``other``'s."""
+        return SeedBatch(
+            *(
+                np.concatenate([getattr(self, name), getattr(other, name)])
+                for name in ("obs", "action", "reward", "lengths", "episode_return")
+            )
+        )
 
 
 def seed_batches(batch: Batch) -> list[SeedBatch]:
     """Split a batch into its seeds' steps (steps are laid out seed by seed)."""
-    lengths = batch.length.reshape(batch.num_seeds, batch.batch_size)
+    shape = (batch.num_seeds, batch.batch_size)
+    lengths, returns = batch.length.reshape(shape), batch.episode_return.reshape(shape)
     return [
-        SeedBatch(batch.obs[s], batch.action[s], batch.reward[s], lengths[i])
+        SeedBatch(batch.obs[s], batch.action[s], batch.reward[s], lengths[i], returns[i])
         for i, s in enumerate(batch.seed_slices())
     ]
+
+
+def collect(
+    sampler: Sampler, theta: Array, horizon: int, min_steps: int
+) -> tuple[Batch, list[SeedBatch]]:
+    """Chunks of B trajectories per seed, until each seed has at least ``min_steps`` steps.
+
+    Returns the first chunk (every seed's first B trajectories, for training curves) and
+    each seed's trajectories of all its chunks. A further chunk is drawn only for the seeds
+    still short of ``min_steps``, each from its own generator, so a seed's data never
+    depends on the other seeds.
+    """
+    first = sampler.sample(theta, sampler.draw(sampler.batch_size, horizon))
+    data = seed_batches(first)
+    need = [s for s, d in enumerate(data) if d.steps < min_steps]
+    while need:
+        rngs = [sampler.rngs[s] for s in need]
+        xi = draw_noise(
+            sampler.task, sampler.policy.family, rngs, sampler.batch_size, horizon=horizon
+        )
+        chunk = seed_batches(rollout(sampler.task, sampler.policy, theta[need], xi))
+        for s, more in zip(need, chunk, strict=True):
+            data[s] = data[s].concat(more)
+        need = [s for s in need if data[s].steps < min_steps]
+    return first, data
 
 
 @dataclass
@@ -57,6 +101,8 @@ class TRPO(Algorithm):
         value_iterations: L-BFGS iterations per value fit.
         value_l2: L2 penalty on the value network's weights.
         horizon: trajectory length (0: the task's ``max_episode_steps``).
+        min_batch_steps: draw chunks of B trajectories until a seed has this many steps
+            (0: one chunk).
     """
 
     gamma: float = 0.99
@@ -70,6 +116,7 @@ class TRPO(Algorithm):
     value_iterations: int = 25
     value_l2: float = 1e-3
     horizon: int = 0
+    min_batch_steps: int = 0
     name: str = "trpo"
 
     def initial_state(self, theta0: Array) -> State:
@@ -87,10 +134,11 @@ class TRPO(Algorithm):
             return value
         return np.stack([vf.initial_params(rng) for rng in sampler.rngs])
 
-    def draw_batch(self, theta: Array, sampler: Sampler) -> Batch:
-        """B trajectories of the fixed horizon per seed, at θ."""
+    def draw_batch(self, theta: Array, sampler: Sampler) -> tuple[Batch, list[SeedBatch]]:
+        """Trajectories of the fixed horizon at θ: B per seed, or chunks of B until a seed
+        has ``min_batch_steps`` steps. Returns the first chunk and every seed's data."""
         horizon = self.horizon or sampler.task.max_episode_steps
-        return sampler.sample(theta, sampler.draw(sampler.batch_size, horizon))
+        return collect(sampler, theta, horizon, self.min_batch_steps)
 
     def advantages(
         self, vf: ValueFunction, weights: Array, data: SeedBatch, reward: Array
@@ -129,18 +177,18 @@ class TRPO(Algorithm):
         vf = self.value_function(sampler)
         value = self.ensure_value(state["value"], sampler, vf).copy()
         theta = state["theta"]
-        batch = self.draw_batch(theta, sampler)
+        batch, seeds_data = self.draw_batch(theta, sampler)
         new_theta = theta.copy()
         grad_norm, step_norm = np.zeros(len(theta)), np.zeros(len(theta))
-        for s, data in enumerate(seed_batches(batch)):
+        for s, data in enumerate(seeds_data):
             advantage, returns = self.advantages(vf, value[s], data, data.reward)
             value[s] = vf.fit(value[s], data.obs, returns, self.value_iterations, self.value_l2)
             step = self.policy_step(sampler, theta[s], data, advantage, self.max_kl)
             new_theta[s] = step.theta
             grad_norm[s], step_norm[s] = step.gradient_norm, step.step_norm
         stats = IterationStats(
-            env_steps=batch.steps_per_seed(),
-            trajectories=np.full(len(theta), sampler.batch_size),
+            env_steps=np.array([d.steps for d in seeds_data], dtype=np.int64),
+            trajectories=np.array([len(d.lengths) for d in seeds_data], dtype=np.int64),
             batch=batch,
             estimate_norm=grad_norm,
             direction_norm=step_norm,

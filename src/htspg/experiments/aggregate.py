@@ -92,6 +92,22 @@ def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 1
     return SeedCurves(label or Path(config_dir).name, steps, success, returns, summaries, raw)
 
 
+def load_metric(
+    config_dir: Path, column: str, end: float, grid_points: int = 101
+) -> tuple[Array, Array]:
+    """One evaluation column of every ``seed_*`` of a configuration on the grid [0, ``end``]
+    environment steps (as :func:`load_curves`: a seed's latest evaluation at or before each
+    point). Returns the grid and ``[n_seeds, grid_points]`` values."""
+    steps = np.linspace(0.0, end, grid_points)
+    values = []
+    for d in sorted(p for p in Path(config_dir).glob("seed_*") if (p / "progress.csv").exists()):
+        rows = [r for r in read_progress(d / "progress.csv") if r.get(column) is not None]
+        x = np.array([r["env_steps"] for r in rows])
+        idx = np.maximum(np.searchsorted(x, steps, side="right") - 1, 0)
+        values.append(np.array([r[column] for r in rows], dtype=np.float64)[idx])
+    return steps, np.stack(values)
+
+
 def steps_to_threshold(curves: SeedCurves, threshold: float) -> Array:
     """Per seed, the environment steps simulated when an evaluation first reached
     ``threshold`` success (NaN where none did), over the seed's whole run."""

@@ -21,8 +21,13 @@ TUNED_DIR = Path(__file__).parent / "tuned"
 TUNING_SEEDS = tuple(range(100, 105))
 REPORT_SEEDS = tuple(range(10))
 #: environment steps simulated per seed (all batches), the same for every entry of a panel
-BUDGETS = {"mario": 1_000_000, "pmc": 1_000_000, "pendulum": 1_000_000}
+BUDGETS = {"mario": 1_000_000, "pmc": 1_000_000, "pendulum": 1_000_000, "hopper": 1_000_000}
 QUICK_FACTOR = 0.25
+#: tasks whose ``--quick`` version takes another fraction of the budget (Hopper: ≤ 10 minutes)
+QUICK_FACTORS = {"hopper": 0.1}
+#: ``hopper-snapshots`` trains for a number of iterations (the paper's 400), not steps
+SNAPSHOT_ITERATIONS = 400
+SNAPSHOT_QUICK_ITERATIONS = 40
 EVALUATIONS_PER_RUN = 40
 SIGMAS = (0.01, 0.05, 0.1)
 FAMILY_LABELS = {
@@ -38,7 +43,7 @@ FAMILY_LABELS = {
 
 def budget_overrides(env: str, quick: bool) -> dict[str, Any]:
     """The step budget of a task, an iteration cap it never reaches, evaluations spaced by steps."""
-    steps = int(BUDGETS[env] * (QUICK_FACTOR if quick else 1.0))
+    steps = int(BUDGETS[env] * (QUICK_FACTORS.get(env, QUICK_FACTOR) if quick else 1.0))
     return {
         "max_env_steps": steps,
         "iterations": 1_000_000,
@@ -88,6 +93,70 @@ def _parametrization_entries() -> list[Entry]:
     return entries
 
 
+#: HT-SPG on Sparse Hopper: a Cauchy (or Gaussian) policy of scale 0.1 around an MLP 64-64;
+#: with demonstrations, warm-started by behaviour cloning and guided by −log D with weight
+#: 0.1 under LOGO's δ schedule. Fewer evaluation episodes than the 1-D tasks': a Hopper
+#: episode may last 1000 steps.
+HOPPER_HTSPG = {"sigma": 0.1, "lr": 1e-6, "eval_episodes": 5, "final_eval_episodes": 20}
+HOPPER_DEMOS = {"bc_warm_start": True, "guidance": 0.1}
+
+
+def _hopper_entries() -> list[Entry]:
+    return [
+        Entry(
+            "hopper",
+            "htspg",
+            "cauchy",
+            {**HOPPER_HTSPG, **HOPPER_DEMOS, "tag": "bc-guided"},
+            label="HT-SPG (Cauchy), BC warm start + guidance",
+        ),
+        Entry(
+            "hopper",
+            "htspg",
+            "cauchy",
+            {**HOPPER_HTSPG, "bc_warm_start": True, "tag": "bc"},
+            label="HT-SPG (Cauchy), BC warm start",
+        ),
+        Entry(
+            "hopper",
+            "htspg",
+            "cauchy",
+            {**HOPPER_HTSPG, "tag": "no-demos"},
+            label="HT-SPG (Cauchy), no demonstrations",
+        ),
+        # LOGO: its settings (SPEC §4) except the batch — chunks of 5 episodes up to 5000
+        # steps an iteration, a quarter of LOGO's 20 000, so that the budget holds 200
+        # iterations
+        Entry(
+            "hopper",
+            "logo",
+            "gaussian",
+            {"batch_size": 5, "min_batch_steps": 5000, "eval_episodes": 5,
+             "final_eval_episodes": 20},
+            label="LOGO (Gaussian)",
+        ),  # fmt: skip
+    ]
+
+
+def _snapshot_entries() -> list[Entry]:
+    return [
+        Entry(
+            "hopper",
+            "htspg",
+            family,
+            {**HOPPER_HTSPG, **HOPPER_DEMOS, "tag": "snapshot"},
+            label=f"HT-SPG ({family.capitalize()}), BC warm start + guidance",
+        )
+        for family in ("cauchy", "gaussian")
+    ]
+
+
+def snapshot_overrides(quick: bool) -> dict[str, Any]:
+    """``hopper-snapshots``' budget: 400 iterations (40 with ``--quick``), 20 evaluations."""
+    iterations = SNAPSHOT_QUICK_ITERATIONS if quick else SNAPSHOT_ITERATIONS
+    return {"iterations": iterations, "eval_every": iterations // 20}
+
+
 def _base_figures() -> dict[str, Figure]:
     return {
         "demo": Figure(
@@ -112,9 +181,24 @@ def _base_figures() -> dict[str, Figure]:
             "tasks, plus HT-SPG with independent batches",
             tuple(e for env in ("mario", "pmc", "pendulum") for e in _sparse_entries(env)),
         ),
+        "hopper": Figure(
+            "hopper",
+            "Sparse Hopper: HT-SPG (Cauchy) with demonstrations vs LOGO with the same "
+            "demonstrations, and HT-SPG with a BC warm start only and without demonstrations",
+            tuple(_hopper_entries()),
+            seeds=tuple(range(5)),
+        ),
+        "hopper-snapshots": Figure(
+            "hopper-snapshots",
+            "Sparse Hopper snapshots: Cauchy vs Gaussian HT-SPG policies trained the same way "
+            "(BC warm start + guidance), evaluated at iteration 400",
+            tuple(_snapshot_entries()),
+            seeds=tuple(range(5)),
+        ),
     }
 
 
+#: what ``reproduce all`` runs: the 1-D figures (the Hopper ones are run by name)
 FIGURE_NAMES = ("parametrization", "sparse-1d")
 
 
@@ -148,9 +232,15 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
         overrides = {**e.overrides, **budget_overrides(e.env, quick)}
         if name == "demo":
             overrides = dict(e.overrides)  # the demo runs the plain defaults
+        if name == "hopper-snapshots":
+            overrides = {**e.overrides, **snapshot_overrides(quick)}
         overrides.update(chosen.get(entry_key(e), {}).get("chosen", {}))
         entries.append(replace(e, overrides=overrides))
     suffix = " (quick: a quarter of the step budget)" if quick and name != "demo" else ""
+    if quick and name == "hopper":
+        suffix = f" (quick: {QUICK_FACTORS['hopper']:g} of the step budget)"
+    if quick and name == "hopper-snapshots":
+        suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"
     return replace(fig, entries=tuple(entries), description=fig.description + suffix)
 
 

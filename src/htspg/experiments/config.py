@@ -10,9 +10,10 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
 from typing import Any
 
-from htspg.algorithms import ALGORITHMS
+from htspg.algorithms import ALGORITHMS, PEER_ALGORITHMS
 from htspg.distributions import family_names
 from htspg.envs import canonical_env_name
 from htspg.errors import HtspgError, choice_error
@@ -53,6 +54,17 @@ class TrainConfig:
         tag: a name for a variant, appended to the run folder (``<algo>-<policy>-<tag>``).
         max_env_steps: stop a seed at the first iteration that brings its simulated
             environment steps to at least this many (0: no step budget, only ``iterations``).
+        max_kl: TRPO's and LOGO's trust-region bound on the mean KL of an improvement step.
+        delta0: LOGO's initial guidance KL bound δ_0.
+        demos: the demonstrations file for LOGO, the BC warm start and the guidance term
+            (empty: the packaged Sparse Hopper demonstrations).
+        min_batch_steps: TRPO and LOGO keep drawing chunks of ``batch_size`` trajectories an
+            iteration until the seed has simulated at least this many steps (0: one chunk).
+        bc_warm_start: start from a behaviour-cloning fit of the demonstrations (maximum
+            likelihood of the demonstrated actions, full-batch Adam).
+        bc_steps: Adam steps of the behaviour-cloning warm start.
+        guidance: HT-SPG's initial weight of the discriminator reward −log D(s, a) added to
+            the environment reward, decayed by LOGO's δ schedule (0: no guidance term).
     """
 
     env: str = "mario"
@@ -81,14 +93,28 @@ class TrainConfig:
     horizon: int = 0
     weight_clip: float = 0.0
     max_env_steps: int = 0
+    max_kl: float = 0.01
+    delta0: float = 0.01
+    demos: str = ""
+    min_batch_steps: int = 0
+    bc_warm_start: bool = False
+    bc_steps: int = 300
+    guidance: float = 0.0
     tag: str = ""
 
     def validate(self) -> TrainConfig:
         """Check every value; raise :class:`HtspgError` naming the first bad one."""
-        if self.algo not in ALGORITHMS:
-            raise choice_error("algorithm", self.algo, list(ALGORITHMS))
+        if self.algo not in ALGORITHMS and self.algo not in PEER_ALGORITHMS:
+            raise choice_error("algorithm", self.algo, [*ALGORITHMS, *PEER_ALGORITHMS])
         if self.policy not in family_names():
             raise choice_error("policy family", self.policy, family_names())
+        if self.algo in PEER_ALGORITHMS:  # SB3's Gaussian policies, run to a step budget
+            if self.policy != "gaussian":
+                raise HtspgError(f"{self.algo} has a Gaussian policy only, not {self.policy!r}")
+            if isinstance(self.max_env_steps, bool) or not (
+                isinstance(self.max_env_steps, int) and self.max_env_steps >= 1
+            ):
+                raise HtspgError(f"{self.algo} needs a step budget: max_env_steps >= 1")
         if self.location not in ("linear", "mlp"):
             raise choice_error("location", self.location, ["linear", "mlp"])
         if not self.seeds:
@@ -111,6 +137,8 @@ class TrainConfig:
             "initial_batch_size",
             "horizon",
             "eval_every_steps",
+            "min_batch_steps",
+            "bc_steps",
         ):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, int) and value >= 0):
@@ -119,6 +147,14 @@ class TrainConfig:
         _positive("sigma", self.sigma)
         _positive("nu", self.nu)
         _positive("shape", self.shape)
+        _positive("max_kl", self.max_kl)
+        _positive("delta0", self.delta0)
+        if not (math.isfinite(self.guidance) and self.guidance >= 0):
+            raise HtspgError(f"guidance={self.guidance} must be >= 0 (0: no guidance term)")
+        if self.guidance and self.algo != "htspg":
+            raise HtspgError("guidance applies to algo htspg only (LOGO has its own δ_0)")
+        if self.demos and not Path(self.demos).is_file():
+            raise HtspgError(f"demonstrations file {self.demos} does not exist")
         if not (0.0 < self.gamma < 1.0):
             raise HtspgError(f"gamma={self.gamma} must lie in the open interval (0, 1)")
         if not (0.0 < self.beta <= 1.0):
@@ -192,8 +228,8 @@ def make_config(env: str, algo: str, policy: str, **overrides: Any) -> TrainConf
     ``overrides`` whose value is ``None`` are ignored, so CLI flags left unset fall back.
     """
     env = canonical_env_name(env)
-    if algo not in ALGORITHMS:
-        raise choice_error("algorithm", algo, list(ALGORITHMS))
+    if algo not in ALGORITHMS and algo not in PEER_ALGORITHMS:
+        raise choice_error("algorithm", algo, [*ALGORITHMS, *PEER_ALGORITHMS])
     if policy not in family_names():
         raise choice_error("policy family", policy, family_names())
     known = {f.name for f in fields(TrainConfig)}

@@ -101,6 +101,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     """Aggregate the run folders of a figure into its PNG, table and ``results.json``."""
     panels: dict[str, list] = {}
     panel_envs: dict[str, str] = {}
+    hopper: dict[str, Path] = {}  # label → configuration folder, for the Hopper panels
     results: dict[str, Any] = {
         "figure": figure.name,
         "description": figure.description,
@@ -115,6 +116,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         panel = entry.panel or config.env
         panels.setdefault(panel, []).append(curves)
         panel_envs[panel] = config.env
+        if config.env == "hopper":
+            hopper[entry.display()] = folder
         reach = steps_to_threshold(curves, figure.threshold)
         finals = {
             key: _mean_ci([s[key] for s in curves.summaries])
@@ -160,6 +163,10 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
         "policy; means over seeds with 95% percentile-bootstrap intervals.\n",
     )
+    if hopper:
+        from htspg.experiments.hopper_report import hopper_outputs
+
+        results["hopper"] = hopper_outputs(figure, out, hopper)
     write_json(out / "results.json", results)
     return results
 

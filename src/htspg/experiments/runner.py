@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from htspg import __version__
-from htspg.algorithms import Algorithm, Sampler, make_algorithm
+from htspg.algorithms import PEER_ALGORITHMS, Algorithm, Sampler, make_algorithm
 from htspg.algorithms.storm_pg import default_horizon
 from htspg.distributions import make_family
 from htspg.envs import make_task
@@ -38,6 +38,7 @@ from htspg.experiments.store import (
     write_json,
     write_progress,
 )
+from htspg.imitation import behaviour_clone, load_demonstrations
 from htspg.policies import Policy, make_location
 
 CHECKPOINT_SECONDS = 30.0
@@ -69,6 +70,11 @@ def build(config: TrainConfig) -> Components:
         horizon=config.horizon or default_horizon(config.gamma),
         weight_clip=config.weight_clip or None,
         gamma=config.gamma,
+        max_kl=config.max_kl,
+        min_batch_steps=config.min_batch_steps,
+        delta0=config.delta0,
+        demos=config.demos,
+        guidance=config.guidance,
     )
     return Components(task, policy, algorithm)
 
@@ -86,6 +92,7 @@ def progress_columns(task: BatchedTask) -> list[str]:
         "eval_mean_return",
         "eval_success_rate",
         *[f"eval_{c}" for c in others],
+        "eval_episode_length",
         "estimate_norm",
         "grad_norm",
         "theta_norm",
@@ -128,6 +135,10 @@ class SeedRun:
         if restart or not ckpt.exists():
             rngs = {name: _generator(None, s) for name, s in zip(STREAMS, streams, strict=True)}
             theta0 = comp.policy.initial_params(rngs["init"])
+            if config.bc_warm_start:
+                theta0 = behaviour_clone(
+                    comp.policy, theta0, load_demonstrations(config.demos), config.bc_steps
+                )
             state = {k: v[0] for k, v in comp.algorithm.initial_state(theta0[None]).items()}
             return cls(seed, folder, rngs, state)
         arrays, meta = load_checkpoint(ckpt)
@@ -212,8 +223,16 @@ def train(
     progress: bool = True,
     stream: TextIO | None = None,
 ) -> RunResult:
-    """Train every seed of ``config``; write, resume or reuse their run folders under ``out``."""
+    """Train every seed of ``config``; write, resume or reuse their run folders under ``out``.
+
+    The Stable-Baselines3 peers (``sb3-ppo``, ``sb3-sac``) are trained by
+    :func:`htspg.experiments.peers.train_peer` into the same run-folder layout.
+    """
     config.validate()
+    if config.algo in PEER_ALGORITHMS:
+        from htspg.experiments.peers import train_peer
+
+        return train_peer(config, out, restart=restart, progress=progress, stream=stream)
     started = time.perf_counter()
     torch.set_num_threads(1)
     out = Path(out)
@@ -288,6 +307,7 @@ def _eval_columns(task: BatchedTask, ev: Evaluation, i: int) -> dict[str, float]
     row = {
         "eval_mean_return": float(ev.mean_return[i]),
         "eval_success_rate": float(ev.success_rate[i]),
+        "eval_episode_length": float(ev.episode_length[i]),
     }
     for name, values in ev.events.items():
         if name != task.success_event:

@@ -1,0 +1,392 @@
+"""Stable-Baselines3 peers: PPO and SAC trained into htspg's run folders (issue 4, item 5).
+
+``htspg reproduce sparse-1d --with-peers`` adds SB3 PPO and SAC (their default
+hyperparameters, ``MlpPolicy``, CPU, one torch thread) to the panels of the sparse 1-D tasks,
+so a reader sees HT-SPG next to what they would otherwise pick. A peer is an ordinary
+:class:`~htspg.experiments.config.TrainConfig` with ``algo`` ``sb3-ppo`` or ``sb3-sac`` and
+policy ``gaussian`` (SB3's diagonal Gaussian; SAC's is tanh-squashed); ``runner.train``
+hands such configs to :func:`train_peer`, so every executor runs them like any other job.
+
+Each seed trains on the task's Gymnasium environment (``htspg.envs.ENV_IDS``, episodes of at
+most ``max_episode_steps`` steps) until it has simulated exactly ``max_env_steps`` steps — the
+panel's budget. Evaluation follows the runner's protocol: at step 0 and whenever the simulated
+steps cross a multiple of ``eval_every_steps`` (and at the end), the stochastic policy
+(``model.predict(obs, deterministic=False)`` on the batched task's observations) plays
+``eval_episodes`` fresh fixed-length episodes of the batched task, and the final policy plays
+``final_eval_episodes``. SB3's ``seed=`` seeds training; the evaluation episodes draw from the
+seed's own numpy streams (the runner's ``eval`` and ``final`` streams) and sample their actions
+under a forked torch generator, so evaluating never changes what training does.
+
+The run folder is the runner's (``OUT/<env>/sb3-ppo-gaussian/seed_<k>/`` with ``config.json``,
+``progress.csv`` and ``summary.json``), plus the final SB3 model (``model.zip``) and SB3's
+hyperparameters (``sb3.json``). ``iteration`` counts policy updates: PPO's rollout-and-update
+rounds, SAC's gradient steps. Resuming: a seed with a ``summary.json`` for this configuration
+and budget is reused; an unfinished seed restarts from step 0 (SB3 peers restart, they do not
+resume from a checkpoint).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import torch
+
+from htspg import __version__
+from htspg.algorithms import PEER_ALGORITHMS
+from htspg.envs import ENV_IDS, make_task
+from htspg.envs.base import BatchedTask
+from htspg.errors import HtspgError
+from htspg.experiments.config import TrainConfig
+from htspg.experiments.evaluation import Evaluation
+from htspg.experiments.figures import Entry, Figure
+from htspg.experiments.runner import (
+    STREAMS,
+    RunResult,
+    _check_writable,
+    _eval_columns,
+    _progress_bar,
+)
+from htspg.experiments.store import read_json, run_dir, write_json, write_progress
+
+#: the SB3 class behind each peer name
+SB3_CLASSES = {"sb3-ppo": "PPO", "sb3-sac": "SAC"}
+PEER_LABELS = {"sb3-ppo": "PPO (SB3, Gaussian)", "sb3-sac": "SAC (SB3, Gaussian)"}
+#: the tasks whose panels get peers
+PEER_ENVS = ("mario", "pmc", "pendulum")
+#: what a peer copies from its panel's first entry, so it runs under the same protocol
+SHARED_KEYS = (
+    "max_env_steps",
+    "iterations",
+    "eval_every_steps",
+    "eval_episodes",
+    "final_eval_episodes",
+)
+
+
+def require_sb3() -> Any:
+    """The ``stable_baselines3`` module, or an error saying how to install it."""
+    try:
+        import stable_baselines3
+    except ImportError as exc:
+        raise HtspgError(
+            "the SB3 peers (sb3-ppo, sb3-sac, --with-peers) need Stable-Baselines3: "
+            "install htspg[peers] (pip install 'htspg[peers]')"
+        ) from exc
+    return stable_baselines3
+
+
+def with_peers(fig: Figure) -> Figure:
+    """``fig`` with SB3 PPO and SAC added to each of its panels of a sparse 1-D task.
+
+    A peer joins the panel of a task when the figure has an entry of that task in the task's
+    own panel with a step budget; it copies that entry's budget and evaluation settings, so
+    it gets the same environment steps per seed and the same success measures.
+    """
+    peers: list[Entry] = []
+    for env in PEER_ENVS:
+        base = next(
+            (
+                e
+                for e in fig.entries
+                if e.env == env and not e.panel and e.overrides.get("max_env_steps")
+            ),
+            None,
+        )
+        if base is None:
+            continue
+        shared = {k: base.overrides[k] for k in SHARED_KEYS if k in base.overrides}
+        for algo in PEER_ALGORITHMS:
+            peers.append(Entry(env, algo, "gaussian", dict(shared), label=PEER_LABELS[algo]))
+    if not peers:
+        return fig
+    return replace(
+        fig,
+        entries=(*fig.entries, *peers),
+        description=fig.description + ", with SB3 PPO and SAC peers",
+    )
+
+
+def evaluate_model(
+    model: Any, task: BatchedTask, rng: np.random.Generator, episodes: int
+) -> Evaluation:
+    """Play ``episodes`` fixed-length episodes of ``task`` with the SB3 model's stochastic policy.
+
+    Initial states come from ``rng``; the actions are sampled under a torch generator seeded
+    from ``rng`` and restored afterwards. Results are shaped ``[1]`` (one seed), as
+    :func:`~htspg.experiments.evaluation.evaluate` gives them.
+    """
+    state = task.initial_state(rng, episodes)
+    active = np.arange(episodes)
+    total_return = np.zeros(episodes)
+    length = np.zeros(episodes)
+    totals = {name: np.zeros(episodes) for name in task.event_reduce}
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(rng.integers(2**62)))
+        for _ in range(task.max_episode_steps):
+            obs = task.observe(state).astype(np.float32)
+            action, _ = model.predict(obs, deterministic=False)
+            tr = task.step(state, np.asarray(action, np.float64).reshape(len(active), -1))
+            total_return[active] += tr.reward
+            length[active] += 1
+            for name, values in tr.events.items():
+                totals[name][active] += values
+            keep = ~tr.terminated
+            active, state = active[keep], tr.next_state[keep]
+            if not active.size:
+                break
+    events = {}
+    for name, reduce in task.event_reduce.items():
+        if reduce == "any":
+            per_episode = (totals[name] > 0).astype(np.float64)
+        elif reduce == "mean":
+            per_episode = totals[name] / length
+        else:
+            per_episode = totals[name]
+        events[name] = np.array([per_episode.mean()])
+    return Evaluation(
+        success_rate=events[task.success_event],
+        mean_return=np.array([total_return.mean()]),
+        events=events,
+        episode_length=np.array([length.mean()]),
+    )
+
+
+def progress_columns(task: BatchedTask) -> list[str]:
+    """The columns of a peer's ``progress.csv`` (the runner's evaluation columns)."""
+    others = [f"eval_{e}_rate" for e in task.event_reduce if e != task.success_event]
+    return [
+        "iteration",
+        "env_steps",
+        "trajectories",
+        "mean_return",
+        "eval_mean_return",
+        "eval_success_rate",
+        *others,
+        "wall_s",
+    ]
+
+
+@dataclass
+class _Recorder:
+    """SB3's per-step callback: evaluates on schedule, writes progress, stops at the budget."""
+
+    model: Any
+    config: TrainConfig
+    task: BatchedTask
+    rng: np.random.Generator
+    folder: Path
+    bar: Any
+    started: float
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    episode_returns: list[float] = field(default_factory=list)
+    trajectories: int = 0
+    reported: int = 0
+
+    def iteration(self) -> int:
+        """Policy updates so far: PPO's rollout-and-update rounds, SAC's gradient steps."""
+        updates = int(self.model._n_updates)
+        return updates // self.model.n_epochs if self.config.algo == "sb3-ppo" else updates
+
+    def record(self, steps: int) -> None:
+        """Evaluate the current policy and append a progress row at ``steps`` steps."""
+        ev = evaluate_model(self.model, self.task, self.rng, self.config.eval_episodes)
+        row: dict[str, Any] = {
+            "iteration": self.iteration(),
+            "env_steps": steps,
+            "trajectories": self.trajectories,
+            "mean_return": float(np.mean(self.episode_returns)) if self.episode_returns else None,
+            **_eval_columns(self.task, ev, 0),
+            "wall_s": time.perf_counter() - self.started,
+        }
+        self.rows.append(row)
+        self.episode_returns = []
+        write_progress(self.folder / "progress.csv", self.rows, progress_columns(self.task))
+        self.bar.update(steps - self.reported)
+        self.reported = steps
+        self.bar.set_postfix(eval_success=f"{ev.success_rate[0]:.2f}", refresh=False)
+
+    def __call__(self, local_vars: dict[str, Any], global_vars: dict[str, Any]) -> bool:
+        """Called by SB3 after every environment step; ``False`` ends training."""
+        for info in local_vars["infos"]:
+            if "episode" in info:  # SB3's Monitor wrapper reports each finished episode
+                self.trajectories += 1
+                self.episode_returns.append(float(info["episode"]["r"]))
+        steps = int(self.model.num_timesteps)
+        every = self.config.eval_every_steps or self.config.max_env_steps
+        if steps >= self.config.max_env_steps or steps % every == 0:
+            self.record(steps)
+        return steps < self.config.max_env_steps
+
+
+def train_peer(
+    config: TrainConfig,
+    out: Path | str = "runs",
+    *,
+    restart: bool = False,
+    progress: bool = True,
+    stream: TextIO | None = None,
+) -> RunResult:
+    """Train every seed of an ``sb3-ppo`` / ``sb3-sac`` config into its run folder.
+
+    Seeds run one after another; a finished seed is reused, an unfinished one restarts.
+    """
+    config.validate()
+    if config.algo not in PEER_ALGORITHMS:
+        raise HtspgError(f"train_peer trains {', '.join(PEER_ALGORITHMS)}, not {config.algo!r}")
+    sb3 = require_sb3()
+    started = time.perf_counter()
+    torch.set_num_threads(1)
+    out = Path(out)
+    _check_writable(out)
+    task = make_task(config.env)
+    folders = {
+        seed: run_dir(out, task.name, config.algo, config.policy, seed, config.tag)
+        for seed in config.seeds
+    }
+    summaries: dict[int, dict[str, Any]] = {}
+    for seed, folder in folders.items():
+        done = None if restart else _finished_summary(config, folder)
+        if done is not None:
+            summaries[seed] = done
+    pending = [s for s in config.seeds if s not in summaries]
+    desc = f"{task.name} {config.algo}-{config.policy}"
+    bar = _progress_bar(config.max_env_steps * len(pending), desc, "steps", progress, stream)
+    try:
+        for seed in pending:
+            summaries[seed] = _train_seed(sb3, config, task, folders[seed], seed, bar)
+    finally:
+        bar.close()
+    return RunResult(
+        config, out, [summaries[s] for s in config.seeds], time.perf_counter() - started
+    )
+
+
+def _finished_summary(config: TrainConfig, folder: Path) -> dict[str, Any] | None:
+    """The summary of a seed finished by this configuration at this budget, else None.
+
+    A folder written by another configuration is an error, as for the runner.
+    """
+    config_path, summary_path = folder / "config.json", folder / "summary.json"
+    if not config_path.exists():
+        return None
+    written = read_json(config_path)
+    fingerprint = config.fingerprint()
+    diff = sorted(k for k in fingerprint if written.get(k) != fingerprint[k])
+    if diff:
+        raise HtspgError(
+            f"run folder {folder} was written by a different configuration (differs in: "
+            f"{', '.join(diff)}); run with --restart to start over, or use another --out"
+        )
+    if not summary_path.exists():
+        return None
+    summary = read_json(summary_path)
+    return summary if summary.get("env_steps", 0) >= config.max_env_steps else None
+
+
+def _train_seed(
+    sb3: Any, config: TrainConfig, task: BatchedTask, folder: Path, seed: int, bar: Any
+) -> dict[str, Any]:
+    """Train one seed from scratch; write its folder; return its summary."""
+    import gymnasium as gym
+
+    started = time.perf_counter()
+    (folder / "summary.json").unlink(missing_ok=True)
+    streams = dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True))
+    env = gym.make(ENV_IDS[task.name])
+    cls = getattr(sb3, SB3_CLASSES[config.algo])
+    model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
+    _write_config(folder, config, task, model, seed, sb3.__version__)
+    eval_rng = np.random.Generator(np.random.PCG64(streams["eval"]))
+    recorder = _Recorder(model, config, task, eval_rng, folder, bar, started)
+    recorder.record(0)
+    model.learn(total_timesteps=config.max_env_steps, callback=recorder, progress_bar=False)
+    env.close()
+    final_rng = np.random.Generator(np.random.PCG64(streams["final"]))
+    final = evaluate_model(model, task, final_rng, config.final_eval_episodes)
+    model.save(folder / "model.zip")
+    summary = {
+        "seed": seed,
+        "final_success_rate": float(final.success_rate[0]),
+        "final_mean_return": float(final.mean_return[0]),
+        **{
+            f"final_{name}_rate": float(v[0])
+            for name, v in final.events.items()
+            if name != task.success_event
+        },
+        "final_episode_length": float(final.episode_length[0]),
+        "final_eval_episodes": config.final_eval_episodes,
+        "iterations": recorder.iteration(),
+        "env_steps": int(model.num_timesteps),
+        "trajectories": recorder.trajectories,
+        "wall_s": time.perf_counter() - started,
+    }
+    write_json(folder / "summary.json", summary)
+    return summary
+
+
+def _write_config(
+    folder: Path, config: TrainConfig, task: BatchedTask, model: Any, seed: int, version: str
+) -> None:
+    """``config.json`` as the runner writes it, and SB3's own hyperparameters in ``sb3.json``."""
+    d = config.to_json()
+    d.pop("seeds")
+    num_params = sum(p.numel() for p in model.policy.parameters())
+    write_json(
+        folder / "config.json",
+        {
+            "seed": seed,
+            **d,
+            "task": {"id": task.env_id, **task.config()},
+            "num_params": int(num_params),
+            "htspg_version": __version__,
+        },
+    )
+    hyper = {
+        key: value if isinstance(value, int | float | str | bool) or value is None else repr(value)
+        for key, value in sorted(vars(model).items())
+        if key
+        in (
+            "learning_rate",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "gamma",
+            "gae_lambda",
+            "clip_range",
+            "ent_coef",
+            "vf_coef",
+            "max_grad_norm",
+            "buffer_size",
+            "learning_starts",
+            "tau",
+            "train_freq",
+            "gradient_steps",
+            "target_update_interval",
+        )
+    }
+    write_json(
+        folder / "sb3.json",
+        {
+            "class": SB3_CLASSES[config.algo],
+            "policy": "MlpPolicy",
+            "stable_baselines3_version": version,
+            "hyperparameters": hyper,
+            "policy_architecture": repr(model.policy),
+        },
+    )
+
+
+__all__ = [
+    "PEER_ENVS",
+    "PEER_LABELS",
+    "SB3_CLASSES",
+    "evaluate_model",
+    "progress_columns",
+    "require_sb3",
+    "train_peer",
+    "with_peers",
+]

@@ -1,0 +1,211 @@
+"""Videos and frame strips of trained Sparse Hopper policies (MuJoCo offscreen rendering).
+
+Rendering runs on the CPU through OSMesa (``MUJOCO_GL=osmesa``, Debian's ``libosmesa6``:
+``make render-deps``). MuJoCo picks its GL backend when it is first imported, so callers that
+may already have imported it (a ``reproduce`` run) render in a fresh process:
+``python -m htspg.render strip OUT.png LABEL=RUN_DIR ...``.
+
+The policy is played as it is evaluated — the stochastic policy of the run's final parameters,
+its noise from a generator seeded by ``seed`` — in ``htspg/SparseHopper-v0``, for at most the
+task's 1000 steps or until the hopper falls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from htspg.errors import HtspgError
+
+Frame = NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Rendered frames of one episode and the steps it lasted."""
+
+    frames: list[Frame]
+    frame_steps: list[int]
+    steps: int
+    sparse_return: float
+
+
+def load_run(run_dir: Path | str) -> tuple[Any, NDArray[np.float64]]:
+    """The policy and final parameters θ of a seed folder written by ``train``."""
+    from htspg.experiments.config import TrainConfig
+    from htspg.experiments.runner import build
+    from htspg.experiments.store import CHECKPOINT_NAME, load_checkpoint, read_json
+
+    folder = Path(run_dir)
+    if not (folder / "config.json").exists():
+        seeds = sorted(folder.glob("seed_*"))
+        if not seeds:
+            raise HtspgError(f"{folder} is not a seed folder (no config.json) and holds none")
+        folder = seeds[0]
+    raw = read_json(folder / "config.json")
+    known = {f.name for f in fields(TrainConfig)}
+    values = {k: v for k, v in raw.items() if k in known}
+    values["seeds"], values["hidden"] = (int(raw["seed"]),), tuple(values.get("hidden", ()))
+    config = TrainConfig(**values)
+    if config.env != "hopper":
+        raise HtspgError(f"{folder} trained on {config.env}; rendering needs a Sparse Hopper run")
+    if (folder / "summary.json").exists():
+        theta = np.asarray(read_json(folder / "summary.json")["theta"], dtype=np.float64)
+    elif (folder / CHECKPOINT_NAME).exists():
+        arrays, _ = load_checkpoint(folder / CHECKPOINT_NAME)
+        theta = np.asarray(arrays["state_theta"], dtype=np.float64)
+    else:
+        raise HtspgError(f"{folder} has neither a summary.json nor a checkpoint")
+    return build(config).policy, theta
+
+
+def play(
+    run_dir: Path | str,
+    *,
+    seed: int = 0,
+    every: int = 1,
+    max_frames: int | None = None,
+    size: int = 240,
+) -> Episode:
+    """Play one episode of a run's final policy, rendering every ``every``-th step."""
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    import gymnasium as gym
+
+    import htspg.envs  # noqa: F401  (registers htspg/SparseHopper-v0)
+
+    policy, theta = load_run(run_dir)
+    actor = policy.numpy_actor(theta[None])
+    rng = np.random.default_rng(seed)
+    env = gym.make("htspg/SparseHopper-v0", render_mode="rgb_array", width=size, height=size)
+    frames, frame_steps, total = [], [], 0.0
+    try:
+        obs, _ = env.reset(seed=seed)
+        t, done = 0, False
+        while not done:
+            if t % every == 0 and (max_frames is None or len(frames) < max_frames):
+                frames.append(np.asarray(env.render(), dtype=np.uint8))
+                frame_steps.append(t)
+            noise = policy.family.standard_noise(rng, (1, policy.act_dim))
+            action = actor(np.asarray(obs, dtype=np.float64)[None], np.zeros(1, np.int64), noise)
+            obs, reward, terminated, truncated, _ = env.step(np.clip(action[0], -1.0, 1.0))
+            total += float(reward)
+            t += 1
+            done = terminated or truncated
+        frames.append(np.asarray(env.render(), dtype=np.uint8))
+        frame_steps.append(t)
+    finally:
+        env.close()
+    return Episode(frames, frame_steps, t, total)
+
+
+def write_video(frames: list[Frame], path: Path | str, fps: int = 25) -> Path:
+    """Write frames as a GIF (Pillow) or an MP4 (imageio's ffmpeg plugin)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".gif":
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(
+            path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0
+        )
+    elif suffix == ".mp4":
+        try:
+            import imageio.v2 as imageio
+
+            imageio.mimwrite(path, frames, fps=fps)
+        except (ImportError, ValueError, RuntimeError) as exc:
+            raise HtspgError(
+                f"writing {path} needs imageio's ffmpeg plugin (pip install imageio-ffmpeg); "
+                f"write a .gif instead ({exc})"
+            ) from exc
+    else:
+        raise HtspgError(f"--out {path} must end in .gif or .mp4")
+    return path
+
+
+def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int = 8) -> Path:
+    """A PNG with one row of evenly spaced frames per labelled episode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from htspg.experiments.store import atomic_write_bytes
+
+    fig, axes = plt.subplots(
+        len(rows),
+        frames_per_row,
+        figsize=(1.6 * frames_per_row, 1.9 * len(rows)),
+        squeeze=False,
+        layout="constrained",
+    )
+    for r, (label, episode) in enumerate(rows.items()):
+        picks = np.unique(np.linspace(0, len(episode.frames) - 1, frames_per_row).round())
+        for c in range(frames_per_row):
+            ax = axes[r, c]
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if c < len(picks):
+                k = int(picks[c])
+                ax.imshow(episode.frames[k])
+                ax.set_title(f"t = {episode.frame_steps[k]}", fontsize=8)
+            else:
+                ax.set_visible(False)
+        axes[r, 0].set_ylabel(f"{label}\n{episode.steps} steps", fontsize=8)
+    fig.suptitle("Sparse Hopper: one evaluation episode of each final policy")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buf.getvalue())
+    return Path(path)
+
+
+def strip(path: Path | str, runs: dict[str, Path], seed: int = 0) -> dict[str, int]:
+    """Render one episode of each run, write the strip, return the steps each survived."""
+    episodes = {label: play(run, seed=seed, every=10) for label, run in runs.items()}
+    write_strip(episodes, path)
+    return {label: e.steps for label, e in episodes.items()}
+
+
+def strip_in_subprocess(path: Path, runs: dict[str, Path], seed: int = 0) -> dict[str, int]:
+    """:func:`strip` in a fresh Python process with ``MUJOCO_GL=osmesa``."""
+    import json
+    import subprocess
+
+    args = [sys.executable, "-m", "htspg.render", "strip", str(path), "--seed", str(seed)]
+    args += [f"{label}={run}" for label, run in runs.items()]
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
+    done = subprocess.run(args, capture_output=True, text=True, env=env, check=False)
+    if done.returncode:
+        raise HtspgError(f"rendering the frame strip failed: {done.stderr.strip()[-2000:]}")
+    return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m htspg.render strip OUT.png LABEL=RUN_DIR ... [--seed N]``."""
+    import json
+
+    parser = argparse.ArgumentParser(prog="python -m htspg.render")
+    parser.add_argument("command", choices=["strip"])
+    parser.add_argument("out")
+    parser.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    runs = dict(item.split("=", 1) for item in args.runs)
+    survived = strip(args.out, {k: Path(v) for k, v in runs.items()}, args.seed)
+    print(json.dumps(survived))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

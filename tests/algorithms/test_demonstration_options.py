@@ -1,0 +1,240 @@
+"""Step-based batches of TRPO/LOGO, HT-SPG's guidance term and the behaviour-cloning warm start."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from dense_tasks import DenseReach
+
+from htspg.algorithms import HTSPG, LOGO, TRPO, Sampler
+from htspg.demos import Demonstrations
+from htspg.distributions import make_family
+from htspg.envs.base import Array, Transition
+from htspg.errors import HtspgError
+from htspg.experiments.config import make_config
+from htspg.imitation import behaviour_clone, demo_log_likelihood
+from htspg.policies import MLPLocation, Policy
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread() -> Iterator[None]:
+    """One torch thread, as in training runs."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+class EndingReach(DenseReach):
+    """Dense reach whose episodes end once the point is within 0.6 of the origin, so that
+    trajectory lengths, and hence the chunks a seed needs, differ between seeds."""
+
+    def step(self, state: Array, action: Array) -> Transition:
+        """As DenseReach, terminating near the origin."""
+        tr = super().step(state, action)
+        return Transition(
+            tr.next_state, tr.reward, np.linalg.norm(tr.next_state, axis=1) < 0.6, tr.events
+        )
+
+
+class SilentReach(DenseReach):
+    """Dense reach with no reward at all: only a guidance term can move the policy."""
+
+    def step(self, state: Array, action: Array) -> Transition:
+        """As DenseReach, with zero reward."""
+        tr = super().step(state, action)
+        return Transition(tr.next_state, np.zeros(len(state)), tr.terminated, tr.events)
+
+
+def _demos_file(tmp_path: Path) -> Path:
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, size=(400, 2))
+    zeros = np.zeros(400)
+    path = tmp_path / "reach_demos.npz"
+    Demonstrations(obs, -0.8 * obs, zeros, zeros, zeros, np.array([200, 200])).save(path)
+    return path
+
+
+def _policy(task: DenseReach, learn_scale: bool = True) -> Policy:
+    return Policy(
+        make_family("cauchy"), MLPLocation(task.obs_dim, task.act_dim, (16, 16)), 0.5, learn_scale
+    )
+
+
+def _sampler(task: DenseReach, policy: Policy, seeds: tuple[int, ...]) -> Sampler:
+    return Sampler(task, policy, [np.random.default_rng(s) for s in seeds], 4, 0.99)
+
+
+def _theta0(policy: Policy, seeds: tuple[int, ...]) -> Array:
+    return np.stack([policy.initial_params(np.random.default_rng(50 + s)) for s in seeds])
+
+
+# --- step-based batches -----------------------------------------------------------------
+
+
+def test_min_batch_steps_draws_chunks_until_each_seed_has_enough() -> None:
+    """Each seed simulates at least ``min_batch_steps`` steps in whole chunks of B, and the
+    last chunk was needed: without it the seed would be short."""
+    task = EndingReach()
+    policy = _policy(task)
+    seeds = (0, 1, 2)
+    algo = TRPO(value_hidden=(8,), min_batch_steps=300)
+    state = algo.initial_state(_theta0(policy, seeds))
+    _, stats = algo.iterate(state, _sampler(task, policy, seeds))
+    assert (stats.env_steps >= 300).all()
+    assert (stats.trajectories % 4 == 0).all()
+    assert (stats.env_steps < 300 + 4 * task.max_episode_steps).all()
+    assert stats.batch.batch_size == 4  # the first chunk, for training curves
+
+
+def test_step_based_seed_alone_equals_seed_in_a_group(tmp_path: Path) -> None:
+    """With chunks drawn per seed, seed 1's LOGO run does not depend on the seeds beside it,
+    though the seeds draw different numbers of trajectories."""
+    task = EndingReach()
+    policy = _policy(task)
+    demos = str(_demos_file(tmp_path))
+
+    def run(seeds: tuple[int, ...]) -> tuple[dict, list]:
+        algo = LOGO(demos=demos, value_hidden=(8,), discriminator_hidden=(8,), min_batch_steps=250)
+        state, sampler, counts = algo.initial_state(_theta0(policy, seeds)), None, []
+        sampler = _sampler(task, policy, seeds)
+        for _ in range(2):
+            state, stats = algo.iterate(state, sampler)
+            counts.append(stats.trajectories.tolist())
+        return state, counts
+
+    group, counts = run((0, 1, 3))
+    alone, counts1 = run((1,))
+    for key in group:
+        np.testing.assert_array_equal(group[key][1], alone[key][0])
+    assert [c[1] for c in counts] == [c[0] for c in counts1]
+
+
+def test_config_fields_reach_the_algorithms() -> None:
+    """max_kl, min_batch_steps and δ0 from the config end up in TRPO and LOGO."""
+    from htspg.experiments.runner import build
+
+    config = make_config(
+        "hopper", "logo", "gaussian", max_kl=0.02, delta0=0.005, min_batch_steps=2000
+    )
+    algo = build(config).algorithm
+    assert isinstance(algo, LOGO)
+    assert (algo.max_kl, algo.delta0, algo.min_batch_steps) == (0.02, 0.005, 2000)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"max_kl": 0.0}, "max_kl"),
+        ({"delta0": -1.0}, "delta0"),
+        ({"min_batch_steps": -5}, "min_batch_steps"),
+        ({"bc_steps": -1}, "bc_steps"),
+        ({"guidance": -0.1}, "guidance"),
+        ({"demos": "no/such/file.npz"}, "does not exist"),
+    ],
+)
+def test_bad_values_are_refused(overrides: dict, message: str) -> None:
+    """Each new field is validated with a message naming it."""
+    with pytest.raises(HtspgError, match=message):
+        make_config("hopper", "htspg", "cauchy", **overrides)
+
+
+def test_guidance_is_an_htspg_option() -> None:
+    """The guidance term belongs to HT-SPG; LOGO has its own δ0."""
+    with pytest.raises(HtspgError, match="guidance applies to algo htspg"):
+        make_config("hopper", "logo", "gaussian", guidance=0.1)
+
+
+# --- HT-SPG's guidance term -------------------------------------------------------------
+
+
+def _htspg(tmp_path: Path, guidance: float) -> HTSPG:
+    algo = HTSPG(lr=1e-2, guidance=guidance, demos=str(_demos_file(tmp_path)))
+    algo._guide().discriminator_hidden = (8,)
+    return algo
+
+
+def test_guidance_off_is_plain_htspg(tmp_path: Path) -> None:
+    """``guidance=0`` keeps HT-SPG's state and steps exactly."""
+    task = DenseReach()
+    policy = _policy(task, learn_scale=False)
+    plain, off = HTSPG(lr=1e-2), _htspg(tmp_path, 0.0)
+    a = plain.iterate(plain.initial_state(_theta0(policy, (0,))), _sampler(task, policy, (0,)))
+    b = off.iterate(off.initial_state(_theta0(policy, (0,))), _sampler(task, policy, (0,)))
+    assert set(a[0]) == set(b[0]) == {"theta", "theta_prev", "tracking"}
+    for key in a[0]:
+        np.testing.assert_array_equal(a[0][key], b[0][key])
+
+
+def test_guidance_moves_the_policy_without_any_reward(tmp_path: Path) -> None:
+    """On a task with zero reward, HT-SPG alone does not move; with the guidance term it
+    does, its discriminator takes an Adam step, and w stays w0 during the warm-up."""
+    task = SilentReach()
+    policy = _policy(task, learn_scale=False)
+    theta0 = _theta0(policy, (0, 1))
+    plain = HTSPG(lr=1e-2)
+    after_plain, _ = plain.iterate(plain.initial_state(theta0), _sampler(task, policy, (0, 1)))
+    np.testing.assert_array_equal(after_plain["theta"], theta0)
+    guided = _htspg(tmp_path, 0.5)
+    state, stats = guided.iterate(guided.initial_state(theta0), _sampler(task, policy, (0, 1)))
+    assert (np.linalg.norm(state["theta"] - theta0, axis=1) > 0).all()
+    np.testing.assert_array_equal(state["disc_step"], [1, 1])
+    np.testing.assert_array_equal(state["weight"], [0.5, 0.5])
+    assert stats.batch.reward.sum() == 0.0  # curves report the task's own reward
+
+
+def test_guided_seed_alone_equals_seed_in_a_group(tmp_path: Path) -> None:
+    """Seed 1's guided HT-SPG run does not depend on the seeds beside it."""
+    task = DenseReach()
+    policy = _policy(task, learn_scale=False)
+
+    def run(seeds: tuple[int, ...]) -> dict:
+        algo = _htspg(tmp_path, 0.3)
+        state, sampler = algo.initial_state(_theta0(policy, seeds)), _sampler(task, policy, seeds)
+        for _ in range(2):
+            state, _ = algo.iterate(state, sampler)
+        return state
+
+    group, alone = run((0, 1)), run((1,))
+    for key in group:
+        np.testing.assert_array_equal(group[key][1], alone[key][0])
+
+
+# --- behaviour-cloning warm start -------------------------------------------------------
+
+
+def test_behaviour_cloning_fits_the_demonstrations(tmp_path: Path) -> None:
+    """The warm start raises the demonstrations' log-likelihood, brings the mean action close
+    to the demonstrator's, and is a deterministic function of θ0."""
+    task = DenseReach()
+    policy = _policy(task, learn_scale=False)
+    demos = Demonstrations.load(_demos_file(tmp_path))
+    theta0 = _theta0(policy, (0,))[0]
+    fitted = behaviour_clone(policy, theta0, demos, steps=300, lr=1e-2)
+    assert demo_log_likelihood(policy, fitted, demos) > demo_log_likelihood(policy, theta0, demos)
+    rows = np.zeros(len(demos.obs), dtype=np.int64)
+    error = np.mean((policy.numpy_mean_action(fitted[None], demos.obs, rows) - demos.action) ** 2)
+    assert error < 0.01
+    np.testing.assert_array_equal(fitted, behaviour_clone(policy, theta0, demos, 300, 1e-2))
+
+
+def test_bc_warm_start_changes_the_initial_parameters(tmp_path: Path) -> None:
+    """`train` with ``bc_warm_start`` starts Sparse Hopper's HT-SPG from the BC fit of the
+    packaged demonstrations: the iteration-0 evaluation differs from a cold start's."""
+    from htspg.experiments.runner import train
+    from htspg.experiments.store import read_progress
+
+    common = dict(
+        iterations=1, batch_size=1, hidden=(8,), eval_every=1, eval_episodes=1,
+        final_eval_episodes=1, bc_steps=20,
+    )  # fmt: skip
+    rows = {}
+    for warm in (False, True):
+        config = make_config("hopper", "htspg", "cauchy", bc_warm_start=warm, **common)
+        train(config, tmp_path / str(warm), progress=False)
+        rows[warm] = read_progress(next((tmp_path / str(warm)).rglob("progress.csv")))[0]
+    assert rows[True]["theta_norm"] != rows[False]["theta_norm"]

@@ -1,0 +1,178 @@
+"""The Stable-Baselines3 peers: configs, evaluation, run folders, figures with peer curves."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from htspg import cli  # noqa: E402
+from htspg.envs import ENV_IDS, make_task  # noqa: E402
+from htspg.errors import HtspgError  # noqa: E402
+from htspg.experiments import catalog, peers  # noqa: E402
+from htspg.experiments.config import make_config  # noqa: E402
+from htspg.experiments.figures import Entry, Figure, summarize_figure  # noqa: E402
+from htspg.experiments.grid import Job  # noqa: E402
+from htspg.experiments.runner import train  # noqa: E402
+
+SUMMARY_KEYS = {
+    "seed",
+    "final_success_rate",
+    "final_mean_return",
+    "env_steps",
+    "iterations",
+    "wall_s",
+}
+
+
+def _tiny(steps: int, every: int) -> dict[str, Any]:
+    return {
+        "max_env_steps": steps,
+        "iterations": 1_000_000,
+        "eval_every_steps": every,
+        "eval_episodes": 2,
+        "final_eval_episodes": 5,
+    }
+
+
+def _tiny_figure(env: str, steps: int, every: int) -> Figure:
+    """A one-panel figure: HT-SPG (Cauchy) on ``env`` at a tiny step budget, plus the peers."""
+    base = Figure(
+        "peers-test",
+        "HT-SPG vs the SB3 peers at a tiny budget",
+        (Entry(env, "htspg", "cauchy", {"sigma": 0.05, **_tiny(steps, every)}),),
+    )
+    return peers.with_peers(base)
+
+
+def test_peer_configs_are_validated() -> None:
+    config = make_config("mario", "sb3-ppo", "gaussian", max_env_steps=100)
+    assert config.algo == "sb3-ppo"
+    with pytest.raises(HtspgError, match="Gaussian policy only"):
+        make_config("mario", "sb3-sac", "cauchy", max_env_steps=100)
+    with pytest.raises(HtspgError, match="step budget"):
+        make_config("mario", "sb3-ppo", "gaussian")
+    with pytest.raises(HtspgError, match="sb3-ppo"):  # the error lists the peers as choices
+        make_config("mario", "sb3-dqn", "gaussian", max_env_steps=100)
+
+
+def test_with_peers_adds_ppo_and_sac_with_the_panel_budget() -> None:
+    fig = catalog.figure("sparse-1d", quick=True)
+    added = peers.with_peers(fig).entries[len(fig.entries) :]
+    assert [(e.env, e.algo) for e in added] == [
+        (env, algo) for env in ("mario", "pmc", "pendulum") for algo in ("sb3-ppo", "sb3-sac")
+    ]
+    for entry in added:
+        budget = catalog.budget_overrides(entry.env, quick=True)
+        assert entry.policy == "gaussian"
+        assert entry.overrides["max_env_steps"] == budget["max_env_steps"]
+        assert entry.overrides["eval_every_steps"] == budget["eval_every_steps"]
+    # the parametrization figure has no task panel of its own: nothing to add
+    param = catalog.figure("parametrization", quick=True)
+    assert peers.with_peers(param) is param
+
+
+def test_missing_sb3_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import now raises ImportError
+    with pytest.raises(HtspgError, match=r"install htspg\[peers\]"):
+        peers.require_sb3()
+
+
+def test_evaluate_model_plays_fixed_length_episodes_of_the_batched_task() -> None:
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    task = make_task("pmc")
+    model = PPO("MlpPolicy", gym.make(ENV_IDS["pmc"]), seed=0, device="cpu")
+    a = peers.evaluate_model(model, task, np.random.default_rng(3), 4)
+    b = peers.evaluate_model(model, task, np.random.default_rng(3), 4)
+    assert a.success_rate.shape == (1,) and set(a.events) == {"far_goal", "near_goal"}
+    assert a.mean_return == b.mean_return and a.episode_length == b.episode_length
+    assert 1 <= a.episode_length[0] <= task.max_episode_steps
+
+
+def _check_runs(out: Path, env: str, seeds: tuple[int, ...], steps: int, every: int) -> None:
+    task = make_task(env)
+    others = [f"eval_{e}_rate" for e in task.event_reduce if e != task.success_event]
+    for algo in ("sb3-ppo", "sb3-sac"):
+        for seed in seeds:
+            folder = out / "runs" / env / f"{algo}-gaussian" / f"seed_{seed}"
+            config = json.loads((folder / "config.json").read_text())
+            assert (config["seed"], config["algo"], config["max_env_steps"]) == (seed, algo, steps)
+            with open(folder / "progress.csv", newline="") as f:
+                rows = list(csv.DictReader(f))
+            for column in ("iteration", "env_steps", "eval_mean_return", "eval_success_rate"):
+                assert column in rows[0]
+            assert all(c in rows[0] for c in [*others, "wall_s"])
+            assert [int(r["env_steps"]) for r in rows] == list(range(0, steps + 1, every))
+            summary = json.loads((folder / "summary.json").read_text())
+            assert SUMMARY_KEYS <= set(summary)
+            assert all(f"final_{e[5:]}" in summary for e in others)
+            assert (summary["seed"], summary["env_steps"]) == (seed, steps)
+            assert (folder / "model.zip").exists() and (folder / "sb3.json").exists()
+
+
+def test_reproduce_with_peers_writes_run_folders_table_and_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    steps, every, seeds = 150, 75, (0, 1)
+    tiny = _tiny_figure("pmc", steps, every)
+    base = Figure("peers-test", "HT-SPG vs the SB3 peers at a tiny budget", tiny.entries[:1])
+    monkeypatch.setattr(catalog, "figure", lambda name, quick=False: base)
+    args = ["reproduce", "sparse-1d", "--with-peers", "--seeds", "0,1", "--out", str(tmp_path)]
+    assert cli.main(args) == 0
+    out = tmp_path / "peers-test"
+    _check_runs(out, "pmc", seeds, steps, every)
+    table = (out / "peers-test.md").read_text()
+    assert "PPO (SB3, Gaussian)" in table and "SAC (SB3, Gaussian)" in table
+    assert (out / "peers-test.png").stat().st_size > 10_000
+    results = json.loads((out / "results.json").read_text())
+    labels = [e["label"] for e in results["entries"]]
+    assert labels == ["HT-SPG (Cauchy)", "PPO (SB3, Gaussian)", "SAC (SB3, Gaussian)"]
+    # the peers stop at exactly the budget (HT-SPG at the end of the iteration that reaches it)
+    assert [e["env_steps_per_seed"]["mean"] for e in results["entries"][1:]] == [steps, steps]
+    assert results["description"].endswith("with SB3 PPO and SAC peers")
+    # the executors see the finished peer jobs as finished, and train reuses their seeds
+    for entry in tiny.entries[1:]:
+        config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
+        assert Job(config, out / "runs").finished()
+        summary = out / "runs" / "pmc" / f"{entry.algo}-gaussian" / "seed_1" / "summary.json"
+        before = summary.read_text()
+        result = train(config, out / "runs", progress=False)
+        assert summary.read_text() == before
+        assert [s["seed"] for s in result.summaries] == list(seeds)
+
+
+def test_unfinished_peer_seed_restarts_and_foreign_folder_is_refused(tmp_path: Path) -> None:
+    config = make_config("mario", "sb3-ppo", "gaussian", seeds=(0,), **_tiny(100, 50))
+    first = train(config, tmp_path, progress=False).summaries[0]
+    folder = tmp_path / "mario" / "sb3-ppo-gaussian" / "seed_0"
+    (folder / "summary.json").unlink()  # as if killed before the end: the seed starts over
+    again = train(config, tmp_path, progress=False).summaries[0]
+    assert {k: v for k, v in again.items() if k != "wall_s"} == {
+        k: v for k, v in first.items() if k != "wall_s"
+    }
+    other = make_config("mario", "sb3-ppo", "gaussian", seeds=(0,), gamma=0.9, **_tiny(100, 50))
+    with pytest.raises(HtspgError, match="different configuration"):
+        train(other, tmp_path, progress=False)
+
+
+@pytest.mark.slow
+def test_peer_figure_on_mario_at_2000_steps(tmp_path: Path) -> None:
+    """The tiny end-to-end check of the brief: 2000 steps, 2 seeds, evaluations every 1000."""
+    steps, every, seeds = 2000, 1000, (0, 1)
+    fig = _tiny_figure("mario", steps, every)
+    from htspg.experiments.figures import run_figure
+
+    results = run_figure(fig, tmp_path, seeds=seeds, progress=False)
+    _check_runs(tmp_path, "mario", seeds, steps, every)
+    assert len(results["entries"]) == 3
+    summarize_figure(fig, tmp_path, seeds)
+    assert "SAC (SB3, Gaussian)" in (tmp_path / "peers-test.md").read_text()
