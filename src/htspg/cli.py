@@ -187,7 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
         "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
         "results.json. Finished runs are reused and interrupted ones resume.",
     )
-    r.add_argument("figure", help="parametrization, sparse-1d, demo or all")
+    r.add_argument(
+        "figure", help="parametrization, sparse-1d, demo, hopper, hopper-snapshots or all (1-D)"
+    )
     r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
     r.add_argument("--quick", action="store_true", help="a quarter of the step budget")
     r.add_argument(

@@ -84,7 +84,13 @@ def play(
     policy, theta = load_run(run_dir)
     actor = policy.numpy_actor(theta[None])
     rng = np.random.default_rng(seed)
-    env = gym.make("htspg/SparseHopper-v0", render_mode="rgb_array", width=size, height=size)
+    env = gym.make(
+        "htspg/SparseHopper-v0",
+        render_mode="rgb_array",
+        width=size,
+        height=size,
+        camera_name="track",  # Hopper's own camera, following the torso's centre of mass
+    )
     frames, frame_steps, total = [], [], 0.0
     try:
         obs, _ = env.reset(seed=seed)
@@ -134,7 +140,8 @@ def write_video(frames: list[Frame], path: Path | str, fps: int = 25) -> Path:
 
 
 def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int = 8) -> Path:
-    """A PNG with one row of evenly spaced frames per labelled episode."""
+    """A PNG with one row of evenly spaced frames per labelled episode (one evaluation
+    episode of each final policy), each row headed by its label and the steps survived."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -142,17 +149,13 @@ def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int 
 
     from htspg.experiments.store import atomic_write_bytes
 
-    fig, axes = plt.subplots(
-        len(rows),
-        frames_per_row,
-        figsize=(1.6 * frames_per_row, 1.9 * len(rows)),
-        squeeze=False,
-        layout="constrained",
-    )
-    for r, (label, episode) in enumerate(rows.items()):
+    fig = plt.figure(figsize=(1.6 * frames_per_row, 2.2 * len(rows)), layout="constrained")
+    subfigs = np.atleast_1d(fig.subfigures(len(rows), 1))
+    for subfig, (label, episode) in zip(subfigs, rows.items(), strict=True):
+        subfig.suptitle(f"{label}: {episode.steps} steps survived", fontsize=9)
+        axes = np.atleast_1d(subfig.subplots(1, frames_per_row))
         picks = np.unique(np.linspace(0, len(episode.frames) - 1, frames_per_row).round())
-        for c in range(frames_per_row):
-            ax = axes[r, c]
+        for c, ax in enumerate(axes):
             ax.set_xticks([])
             ax.set_yticks([])
             if c < len(picks):
@@ -161,8 +164,6 @@ def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int 
                 ax.set_title(f"t = {episode.frame_steps[k]}", fontsize=8)
             else:
                 ax.set_visible(False)
-        axes[r, 0].set_ylabel(f"{label}\n{episode.steps} steps", fontsize=8)
-    fig.suptitle("Sparse Hopper: one evaluation episode of each final policy")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
