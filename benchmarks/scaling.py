@@ -88,7 +88,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="pmc")
     parser.add_argument("--jobs", type=int, default=8, help="jobs (one seed each)")
-    parser.add_argument("--iterations", type=int, default=300, help="updates per job")
+    parser.add_argument("--iterations", type=int, default=450, help="updates per job")
     parser.add_argument(
         "--repeat",
         type=int,
