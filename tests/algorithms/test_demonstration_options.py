@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from dense_tasks import DenseReach
 
 from htspg.algorithms import HTSPG, LOGO, TRPO, Sampler
@@ -18,15 +16,6 @@ from htspg.errors import HtspgError
 from htspg.experiments.config import make_config
 from htspg.imitation import behaviour_clone, demo_log_likelihood
 from htspg.policies import MLPLocation, Policy
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread() -> Iterator[None]:
-    """One torch thread, as in training runs."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 class EndingReach(DenseReach):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,16 +17,6 @@ from htspg.envs.base import Array, Transition
 from htspg.errors import HtspgError
 from htspg.policies import MLPLocation, Policy
 from htspg.trust_region import mean_kl
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread() -> Iterator[None]:
-    """One torch thread, as in training runs."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 # --- δ schedule -------------------------------------------------------------------------
 
