@@ -188,10 +188,17 @@ def build_parser() -> argparse.ArgumentParser:
         "results.json. Finished runs are reused and interrupted ones resume.",
     )
     r.add_argument(
-        "figure", help="parametrization, sparse-1d, demo, hopper, hopper-snapshots or all (1-D)"
+        "figure",
+        help="parametrization, sparse-1d, demo, hopper, hopper-snapshots, peers-heavy-tailed "
+        "(needs htspg[peers]) or all (the 1-D figures)",
     )
     r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
-    r.add_argument("--quick", action="store_true", help="a quarter of the step budget")
+    r.add_argument(
+        "--quick",
+        action="store_true",
+        help="a quarter of the step budget (hopper and peers-heavy-tailed: a tenth; "
+        "hopper-snapshots: 40 iterations)",
+    )
     r.add_argument(
         "--with-peers",
         action="store_true",
@@ -427,6 +434,12 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
+    from htspg.algorithms import PEER_ALGORITHMS
+
+    if any(e.algo in PEER_ALGORITHMS for fig in figures for e in fig.entries):
+        from htspg.experiments.peers import require_sb3
+
+        require_sb3()
     if args.with_peers:
         from htspg.experiments.peers import require_sb3, with_peers
 
@@ -441,7 +454,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     if len(seeds) < 10:
         print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
     for fig in figures:
-        if not catalog.load_tuned(fig.name) and fig.name != "demo":
+        if not catalog.load_tuned(fig.name) and fig.name not in catalog.UNTUNED_FIGURES:
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name
         run_figure(fig, out, seeds=seeds, executor=executor, seeds_per_job=args.seeds_per_job)

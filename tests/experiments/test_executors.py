@@ -181,12 +181,17 @@ def _run_in_thread(fn: Callable[[], list[JobResult]]) -> tuple[threading.Thread,
 
 
 def _kill_mid_run(seed_dir: Path, find_pids: Callable[[], list[int]]) -> None:
-    """Once ``seed_dir`` has a checkpoint (and no summary yet), SIGKILL the processes found."""
-    _wait_for(lambda: (seed_dir / "checkpoint.npz").exists(), 60, f"a checkpoint in {seed_dir}")
-    pids = _wait_for(find_pids, 10, "the worker process")
-    assert not (seed_dir / "summary.json").exists(), "the job finished before the kill"
+    """Once ``seed_dir`` has a checkpoint (and no summary yet), SIGKILL the processes found.
+
+    The processes are found first and the kill follows the checkpoint within one poll, so the
+    job cannot finish in between even when a loaded machine makes everything slow; the
+    timeouts are generous for the same reason.
+    """
+    pids = _wait_for(find_pids, 120, "the worker process")
+    _wait_for(lambda: (seed_dir / "checkpoint.npz").exists(), 240, f"a checkpoint in {seed_dir}")
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
+    assert not (seed_dir / "summary.json").exists(), "the job finished before the kill"
 
 
 def assert_every_iteration_once(root: Path, grid: Grid) -> None:
@@ -216,7 +221,7 @@ def test_killed_ray_worker_is_retried_and_nothing_is_duplicated(
     victim = jobs[0]
     title = f"ray::htspg {victim.label}".encode()
     _kill_mid_run(victim.seed_dirs()[0], lambda: _processes(title))
-    thread.join(timeout=120)
+    thread.join(timeout=600)
     assert not thread.is_alive() and "error" not in box, box.get("error")
     results = box["results"]
     assert [r.status for r in results] == ["done", "done"], [r.error for r in results]
@@ -253,7 +258,7 @@ def test_killed_pool_worker_resumes_from_checkpoint(
     jobs = grid.expand(tmp_path)
     thread, box = _run_in_thread(lambda: ProcessExecutor(workers=2).run(jobs, progress=False))
     _kill_mid_run(jobs[0].seed_dirs()[0], lambda: _pool_workers(os.getpid())[:1])
-    thread.join(timeout=120)
+    thread.join(timeout=600)
     assert not thread.is_alive() and "error" not in box, box.get("error")
     assert [r.status for r in box["results"]] == ["done", "done"]
     assert_every_iteration_once(tmp_path, grid)

@@ -57,6 +57,7 @@ def test_peer_configs_are_validated() -> None:
     assert config.algo == "sb3-ppo"
     with pytest.raises(HtspgError, match="Gaussian policy only"):
         make_config("mario", "sb3-sac", "cauchy", max_env_steps=100)
+    assert make_config("mario", "sb3-ppo", "student-t", max_env_steps=100).policy == "student-t"
     with pytest.raises(HtspgError, match="step budget"):
         make_config("mario", "sb3-ppo", "gaussian")
     with pytest.raises(HtspgError, match="sb3-ppo"):  # the error lists the peers as choices
@@ -122,7 +123,7 @@ def _check_runs(out: Path, env: str, seeds: tuple[int, ...], steps: int, every: 
 def test_reproduce_with_peers_writes_run_folders_table_and_figure(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    steps, every, seeds = 150, 75, (0, 1)
+    steps, every, seeds = 160, 80, (0, 1)  # multiples of PPO's 8 environment copies
     tiny = _tiny_figure("pmc", steps, every)
     base = Figure("peers-test", "HT-SPG vs the SB3 peers at a tiny budget", tiny.entries[:1])
     monkeypatch.setattr(catalog, "figure", lambda name, quick=False: base)
@@ -176,3 +177,76 @@ def test_peer_figure_on_mario_at_2000_steps(tmp_path: Path) -> None:
     assert len(results["entries"]) == 3
     summarize_figure(fig, tmp_path, seeds)
     assert "SAC (SB3, Gaussian)" in (tmp_path / "peers-test.md").read_text()
+
+
+def test_peers_heavy_tailed_figure_gives_ppo_three_families_at_the_1d_budgets() -> None:
+    tuned = catalog.load_tuned("sparse-1d")["entries"]
+    for quick, steps in ((False, 1_000_000), (True, 100_000)):
+        fig = catalog.figure("peers-heavy-tailed", quick=quick)
+        assert [(e.env, e.algo, e.policy) for e in fig.entries] == [
+            (env, algo, family)
+            for env in ("mario", "pmc", "pendulum")
+            for algo, family in (
+                ("sb3-ppo", "gaussian"),
+                ("sb3-ppo", "cauchy"),
+                ("sb3-ppo", "student-t"),
+                ("htspg", "cauchy"),
+            )
+        ]
+        for entry in fig.entries:
+            assert entry.overrides["max_env_steps"] == steps
+            assert entry.overrides["eval_every_steps"] == steps // catalog.EVALUATIONS_PER_RUN
+            if entry.algo == "htspg":  # the reference runs sparse-1d's tuned step size
+                assert entry.overrides["lr"] == tuned[f"{entry.env}/htspg-cauchy"]["chosen"]["lr"]
+    assert peers.with_peers(fig) is fig  # it has its peers already
+    assert "a tenth" in catalog.figure("peers-heavy-tailed", quick=True).description
+
+
+def test_make_model_gives_ppo_sb3s_gaussian_or_an_htspg_family() -> None:
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from htspg.sb3 import HeavyTailedPolicy
+
+    sb3 = peers.require_sb3()
+    task = make_task("pmc")
+    gaussian, env = peers.make_model(
+        sb3, make_config("pmc", "sb3-ppo", "gaussian", max_env_steps=8), task, 0
+    )
+    assert type(gaussian.policy) is ActorCriticPolicy
+    assert (gaussian.n_envs, gaussian.n_steps) == (peers.PPO_ENVS, 2048 // peers.PPO_ENVS)
+    env.close()
+    config = make_config("pmc", "sb3-ppo", "student-t", nu=3.0, max_env_steps=8)
+    model, env = peers.make_model(sb3, config, task, 0)
+    assert isinstance(model.policy, HeavyTailedPolicy)
+    assert (model.policy.family.name, model.policy.family.params) == ("student-t", {"nu": 3.0})
+    # the same networks and initial scale as SB3's Gaussian: only the distribution differs
+    assert model.policy.log_std.tolist() == gaussian.policy.log_std.tolist() == [0.0]
+    env.close()
+    sac, env = peers.make_model(
+        sb3, make_config("pmc", "sb3-sac", "gaussian", max_env_steps=8), task, 0
+    )
+    assert sac.n_envs == 1
+    env.close()
+
+
+def test_heavy_tailed_ppo_run_writes_its_family_and_evaluates_on_crossings(tmp_path: Path) -> None:
+    # evaluations every 50 steps: PPO steps 8 copies, so rows come at the first count past
+    # each multiple of 50, and the run ends at the first multiple of 8 at or past the budget
+    config = make_config("pmc", "sb3-ppo", "cauchy", seeds=(0,), **_tiny(150, 50))
+    summary = train(config, tmp_path, progress=False).summaries[0]
+    folder = tmp_path / "pmc" / "sb3-ppo-cauchy" / "seed_0"
+    with open(folder / "progress.csv", newline="") as f:
+        steps = [int(r["env_steps"]) for r in csv.DictReader(f)]
+    assert steps == [0, 56, 104, 152] and summary["env_steps"] == 152
+    sb3_json = json.loads((folder / "sb3.json").read_text())
+    assert (sb3_json["policy"], sb3_json["family"], sb3_json["n_envs"]) == (
+        "HeavyTailedPolicy",
+        "cauchy",
+        peers.PPO_ENVS,
+    )
+    from stable_baselines3 import PPO
+
+    loaded = PPO.load(folder / "model.zip", device="cpu")
+    assert loaded.policy.family.name == "cauchy"
+    # a second call reuses the finished seed
+    assert train(config, tmp_path, progress=False).summaries[0] == summary

@@ -25,6 +25,15 @@ BUDGETS = {"mario": 1_000_000, "pmc": 1_000_000, "pendulum": 1_000_000, "hopper"
 QUICK_FACTOR = 0.25
 #: tasks whose ``--quick`` version takes another fraction of the budget (Hopper: ≤ 10 minutes)
 QUICK_FACTORS = {"hopper": 0.1}
+#: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
+#: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
+FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1}
+#: the SB3 PPO policies of ``peers-heavy-tailed``: SB3's own Gaussian, and two htspg families
+PPO_FAMILIES = {
+    "gaussian": "PPO (SB3, Gaussian)",
+    "cauchy": "PPO (htspg.sb3, Cauchy)",
+    "student-t": "PPO (htspg.sb3, Student-t ν=2)",
+}
 #: ``hopper-snapshots`` trains for a number of iterations (the paper's 400), not steps
 SNAPSHOT_ITERATIONS = 400
 SNAPSHOT_QUICK_ITERATIONS = 40
@@ -41,9 +50,14 @@ FAMILY_LABELS = {
 }
 
 
-def budget_overrides(env: str, quick: bool) -> dict[str, Any]:
+def quick_factor(env: str, figure_name: str = "") -> float:
+    """The fraction of the step budget that a figure's ``--quick`` version gives a task."""
+    return FIGURE_QUICK_FACTORS.get(figure_name, QUICK_FACTORS.get(env, QUICK_FACTOR))
+
+
+def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, Any]:
     """The step budget of a task, an iteration cap it never reaches, evaluations spaced by steps."""
-    steps = int(BUDGETS[env] * (QUICK_FACTORS.get(env, QUICK_FACTOR) if quick else 1.0))
+    steps = int(BUDGETS[env] * (quick_factor(env, figure_name) if quick else 1.0))
     return {
         "max_env_steps": steps,
         "iterations": 1_000_000,
@@ -131,8 +145,12 @@ def _hopper_entries() -> list[Entry]:
             "hopper",
             "logo",
             "gaussian",
-            {"batch_size": 5, "min_batch_steps": 5000, "eval_episodes": 5,
-             "final_eval_episodes": 20},
+            {
+                "batch_size": 5,
+                "min_batch_steps": 5000,
+                "eval_episodes": 5,
+                "final_eval_episodes": 20,
+            },
             label="LOGO (Gaussian)",
         ),  # fmt: skip
     ]
@@ -149,6 +167,20 @@ def _snapshot_entries() -> list[Entry]:
         )
         for family in ("cauchy", "gaussian")
     ]
+
+
+def _peers_heavy_tailed_entries() -> list[Entry]:
+    """PPO with SB3's Gaussian and htspg's Cauchy and Student-t policies on each sparse 1-D
+    task, and HT-SPG (Cauchy) with its ``sparse-1d`` tuned step size as the reference."""
+    tuned = load_tuned("sparse-1d").get("entries", {})
+    entries = []
+    for env in ("mario", "pmc", "pendulum"):
+        for family, label in PPO_FAMILIES.items():
+            entries.append(Entry(env, "sb3-ppo", family, label=label))
+        reference = Entry(env, "htspg", "cauchy")
+        chosen = tuned.get(entry_key(reference), {}).get("chosen", {})
+        entries.append(Entry(env, "htspg", "cauchy", dict(chosen)))
+    return entries
 
 
 def snapshot_overrides(quick: bool) -> dict[str, Any]:
@@ -195,11 +227,20 @@ def _base_figures() -> dict[str, Figure]:
             tuple(_snapshot_entries()),
             seeds=tuple(range(5)),
         ),
+        "peers-heavy-tailed": Figure(
+            "peers-heavy-tailed",
+            "Heavy tails for a strong peer: SB3 PPO with its Gaussian policy vs htspg's Cauchy "
+            "and Student-t policies on the sparse 1-D tasks, with HT-SPG (Cauchy) for reference",
+            tuple(_peers_heavy_tailed_entries()),
+        ),
     }
 
 
 #: what ``reproduce all`` runs: the 1-D figures (the Hopper ones are run by name)
 FIGURE_NAMES = ("parametrization", "sparse-1d")
+#: figures that take no tuned values of their own: the demo runs the defaults, and
+#: ``peers-heavy-tailed`` runs SB3's defaults beside HT-SPG with ``sparse-1d``'s tuned values
+UNTUNED_FIGURES = ("demo", "peers-heavy-tailed")
 
 
 def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
@@ -229,16 +270,18 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     chosen = load_tuned(name).get("entries", {}) if tuned else {}
     entries = []
     for e in fig.entries:
-        overrides = {**e.overrides, **budget_overrides(e.env, quick)}
+        overrides = {**e.overrides, **budget_overrides(e.env, quick, name)}
         if name == "demo":
             overrides = dict(e.overrides)  # the demo runs the plain defaults
         if name == "hopper-snapshots":
             overrides = {**e.overrides, **snapshot_overrides(quick)}
         overrides.update(chosen.get(entry_key(e), {}).get("chosen", {}))
         entries.append(replace(e, overrides=overrides))
-    suffix = " (quick: a quarter of the step budget)" if quick and name != "demo" else ""
-    if quick and name == "hopper":
-        suffix = f" (quick: {QUICK_FACTORS['hopper']:g} of the step budget)"
+    suffix = ""
+    if quick and name != "demo":
+        factor = quick_factor(fig.entries[0].env, name)
+        share = {0.25: "a quarter", 0.1: "a tenth"}.get(factor, f"{factor:g}")
+        suffix = f" (quick: {share} of the step budget)"
     if quick and name == "hopper-snapshots":
         suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"
     return replace(fig, entries=tuple(entries), description=fig.description + suffix)

@@ -108,9 +108,12 @@ class TrainConfig:
             raise choice_error("algorithm", self.algo, [*ALGORITHMS, *PEER_ALGORITHMS])
         if self.policy not in family_names():
             raise choice_error("policy family", self.policy, family_names())
-        if self.algo in PEER_ALGORITHMS:  # SB3's Gaussian policies, run to a step budget
-            if self.policy != "gaussian":
-                raise HtspgError(f"{self.algo} has a Gaussian policy only, not {self.policy!r}")
+        if self.algo in PEER_ALGORITHMS:  # SB3's agents, run to a step budget
+            if self.algo == "sb3-sac" and self.policy != "gaussian":
+                raise HtspgError(
+                    f"sb3-sac has a (tanh-squashed) Gaussian policy only, not {self.policy!r}; "
+                    "sb3-ppo takes every family"
+                )
             if isinstance(self.max_env_steps, bool) or not (
                 isinstance(self.max_env_steps, int) and self.max_env_steps >= 1
             ):
