@@ -63,13 +63,25 @@ def plot_learning_curves(
     handles, labels = max(
         (ax.get_legend_handles_labels() for ax in axes[0]), key=lambda h: len(h[1])
     )
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=9)
+    ncol = legend_columns(labels, 4.6 * n, most=4)
+    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     label = "mean" if statistic == "mean" else "interquartile mean"
     fig.suptitle(f"{label} over seeds, 95% bootstrap interval")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def legend_columns(labels: list[str], width_in: float, most: int) -> int:
+    """Legend columns that fit ``labels`` (9-point text) into a figure ``width_in`` inches wide.
+
+    A column takes about 5 points per character of its longest label plus 40 points for the
+    line sample and padding; at most ``most`` columns, at least one.
+    """
+    longest = max((len(label) for label in labels), default=1)
+    fits = int(width_in * 72 // (5 * longest + 40))
+    return max(1, min(most, len(labels), fits))
 
 
 #: Sparse Hopper's evaluation columns plotted by :func:`plot_metric_curves`, with axis labels
@@ -112,7 +124,8 @@ def plot_metric_curves(
     for k in range(n, rows * cols):
         axes[k // cols, k % cols].set_visible(False)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(3, len(labels)), fontsize=9)
+    ncol = legend_columns(labels, 5.2 * cols, most=3)
+    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     fig.suptitle(f"{title}: mean over seeds, 95% bootstrap interval")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)

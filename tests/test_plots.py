@@ -1,0 +1,63 @@
+"""Figures and tables: legends that fit, PNGs that are written atomically, table rows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from htspg.experiments.aggregate import SeedCurves
+from htspg.plots import legend_columns, plot_learning_curves, plot_metric_curves, results_table
+
+
+def _curves(label: str, success: float, seeds: int = 3) -> SeedCurves:
+    steps = np.linspace(0, 1000, 11)
+    ramp = np.clip(steps / 1000 * success, 0, 1)
+    values = np.tile(ramp, (seeds, 1))
+    summaries = [
+        {"final_success_rate": success, "final_mean_return": success, "env_steps": 1000.0,
+         "wall_s": 1.0}
+        for _ in range(seeds)
+    ]  # fmt: skip
+    return SeedCurves(label, steps, values, values, summaries, [(steps, ramp)] * seeds)
+
+
+def test_legend_columns_fit_the_figure_width() -> None:
+    short = ["A", "B", "C", "D", "E"]
+    assert legend_columns(short, 9.2, most=4) == 4  # capped at most
+    assert legend_columns(short[:2], 9.2, most=4) == 2  # never more than the labels
+    long = ["HT-SPG (Cauchy), BC warm start + guidance (n=5)"] * 4
+    assert legend_columns(long, 4.6, most=4) == 1  # one panel: one long label a row
+    assert legend_columns(long, 13.8, most=4) == 3
+    # the chosen columns fit: characters × 5 pt + 40 pt each, within the width in points
+    for width in (4.6, 9.2, 13.8):
+        n = legend_columns(long, width, most=4)
+        assert n == 1 or n * (5 * len(long[0]) + 40) <= width * 72
+    assert legend_columns([], 4.6, most=4) == 1
+
+
+def test_learning_curves_png_has_one_column_per_panel(tmp_path: Path) -> None:
+    panels = {
+        "mario": [_curves("HT-SPG (Cauchy)", 1.0), _curves("RPG (Gaussian)", 0.2)],
+        "pmc": [_curves("HT-SPG (Cauchy)", 0.9)],
+    }
+    one, two = tmp_path / "one.png", tmp_path / "two.png"
+    plot_learning_curves({"mario": panels["mario"]}, one)
+    plot_learning_curves(panels, two)
+    w1, h1 = Image.open(one).size
+    w2, h2 = Image.open(two).size
+    assert h1 == h2 and abs(w2 - 2 * w1) <= 2
+    assert not list(tmp_path.glob("*.tmp*"))  # written atomically: no temporary left behind
+
+
+def test_metric_curves_png_and_table_rows(tmp_path: Path) -> None:
+    steps = np.linspace(0, 1000, 11)
+    values = {"m1": np.ones((2, 11)), "m2": np.zeros((2, 11)), "m3": np.ones((2, 11))}
+    path = tmp_path / "metrics.png"
+    plot_metric_curves({"a": (steps, values)}, path, {"m1": "one", "m2": "two", "m3": "three"}, "t")
+    assert Image.open(path).size[0] > Image.open(path).size[1] / 2
+    table = results_table({"mario": [_curves("X", 1.0), _curves("Y", 0.0)]})
+    rows = [line for line in table.splitlines() if line.startswith("| 1D Mario")]
+    assert len(rows) == 2 and "| X | 3 | 1.00 [1.00, 1.00]" in rows[0]
+    assert "never" in rows[1] and "| 1/3" not in rows[1]
