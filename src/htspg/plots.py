@@ -26,6 +26,7 @@ SUCCESS_LABELS = {
     "mario": "success rate (coin collected)",
     "pmc": "success rate (far goal, 500)",
     "pendulum": "fraction of steps upright (±2°)",
+    "hopper": "success rate (got 2.0 past the start)",
 }
 
 
