@@ -397,6 +397,7 @@ def _list(args: argparse.Namespace) -> int:
     for name, env_id in ENV_IDS.items():
         print(f"  {name:<22} {env_id}")
     print("algorithms:  " + ", ".join(ALGORITHMS))
+    print("peers:       sb3-ppo (every family), sb3-sac (gaussian); need htspg[peers]")
     print("policies:    " + ", ".join(family_names()))
     return 0
 
