@@ -269,3 +269,26 @@ def test_run_result_json(tmp_path: Path) -> None:
         assert 0.0 <= s["final_success_rate"] <= 1.0
         assert isinstance(s["final_mean_return"], float)
     assert obj["wall_s"] > 0 and obj["config"]["seeds"] == [0, 2]
+
+
+def test_write_check_of_parallel_jobs_into_one_folder_never_collides(tmp_path: Path) -> None:
+    """Jobs of a sweep check the shared output folder at the same time; none may see the
+    others' probe file vanish (a fixed probe name made one job fail with ENOENT)."""
+    import threading
+
+    errors: list[HtspgError] = []
+
+    def check() -> None:
+        try:
+            for _ in range(300):
+                runner._check_writable(tmp_path)
+        except HtspgError as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=check) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert list(tmp_path.iterdir()) == []  # no probe left behind

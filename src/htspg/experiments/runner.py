@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -262,11 +263,15 @@ def train(
 
 
 def _check_writable(out: Path) -> None:
+    """Create ``out`` if needed and check that a file can be written in it.
+
+    The probe file has a unique name, so that jobs running in parallel into the same folder
+    do not delete each other's probe.
+    """
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".htspg-write-test"
-        probe.write_text("")
-        probe.unlink()
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".htspg-write-test-"):
+            pass
     except OSError as exc:
         raise HtspgError(
             f"output folder {out} is not writable ({exc.strerror}); choose another --out"
