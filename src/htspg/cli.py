@@ -437,14 +437,13 @@ def _reproduce(args: argparse.Namespace) -> int:
     figures = [catalog.figure(name, quick=args.quick) for name in names]
     from htspg.algorithms import PEER_ALGORITHMS
 
-    if any(e.algo in PEER_ALGORITHMS for fig in figures for e in fig.entries):
+    if args.with_peers or any(e.algo in PEER_ALGORITHMS for fig in figures for e in fig.entries):
         from htspg.experiments.peers import require_sb3
 
         require_sb3()
     if args.with_peers:
-        from htspg.experiments.peers import require_sb3, with_peers
+        from htspg.experiments.peers import with_peers
 
-        require_sb3()
         peered = [with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
             if new is fig:

@@ -57,6 +57,7 @@ from htspg.experiments.runner import (
     _eval_columns,
     _progress_bar,
 )
+from htspg.experiments.runner import progress_columns as runner_progress_columns
 from htspg.experiments.store import read_json, run_dir, write_json, write_progress
 
 #: the SB3 class behind each peer name
@@ -168,18 +169,18 @@ def evaluate_model(
     )
 
 
+#: runner columns a peer has no value for: SB3 reports no per-iteration success, event rates or
+#: gradient norms, and peers' progress files keep no evaluation episode length
+_NOT_FOR_PEERS = ("success_rate", "eval_episode_length", "estimate_norm", "grad_norm", "theta_norm")
+
+
 def progress_columns(task: BatchedTask) -> list[str]:
-    """The columns of a peer's ``progress.csv`` (the runner's evaluation columns)."""
-    others = [f"eval_{e}_rate" for e in task.event_reduce if e != task.success_event]
+    """The columns of a peer's ``progress.csv``: the runner's, less what SB3 does not report."""
+    training_rates = {f"{e}_rate" for e in task.event_reduce if e != task.success_event}
     return [
-        "iteration",
-        "env_steps",
-        "trajectories",
-        "mean_return",
-        "eval_mean_return",
-        "eval_success_rate",
-        *others,
-        "wall_s",
+        c
+        for c in runner_progress_columns(task)
+        if c not in _NOT_FOR_PEERS and c not in training_rates
     ]
 
 
