@@ -36,19 +36,15 @@ def _float(text: str) -> float:
 
 
 def _defaults_epilog() -> str:
-    from htspg.experiments.config import DEFAULTS, TrainConfig
+    from htspg.envs import TASKS
 
-    base = TrainConfig()
-    lines = [
-        "defaults by task (a flag you set wins; the same for every algorithm and family):",
-    ]
-    for (env, algo, policy), values in DEFAULTS:
-        scope = " ".join(x for x in (env, algo, policy) if x)
-        lines.append(f"  {scope:<10} " + ", ".join(f"{k}={v}" for k, v in values.items()))
-    lines.append(
-        f"  all        gamma={base.gamma}, beta={base.beta}, eval_every={base.eval_every}, "
-        f"eval_episodes={base.eval_episodes}, final_eval_episodes={base.final_eval_episodes}"
-    )
+    lines = ["defaults by task (a flag you set wins):"]
+    for name, task in TASKS.items():
+        values = ", ".join(f"{k}={v}" for k, v in task.defaults.items())
+        lines.append(f"  {name:<10} {values}")
+        for algo, extra in task.algorithm_defaults.items():
+            more = ", ".join(f"{k}={v}" for k, v in extra.items())
+            lines.append(f"  {name + ' ' + algo:<10} {more}")
     lines.append(
         "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
     )
@@ -66,94 +62,81 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    from htspg.algorithms import ALGORITHMS
-    from htspg.distributions import family_names
-    from htspg.envs import TASKS
-
     parser = _Parser(
         prog="htspg",
         description="Heavy-tailed policy gradients (HT-SPG) for sparse-reward continuous control.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    for add in (
+        _add_train,
+        _add_evaluate,
+        _add_plot,
+        _add_list,
+        _add_reproduce,
+        _add_tune,
+        _add_render,
+        _add_sweep,
+        _add_demonstrations,
+    ):
+        add(sub)
+    return parser
+
+
+def train_flags() -> dict[str, list[str]]:
+    """The destinations of ``htspg train``'s generated flags: run-level, algorithm, family."""
+    from htspg.distributions import family_names, family_params
+    from htspg.experiments.config import TrainConfig, run_fields
+    from htspg.experiments.learners import learner_names, params_class
+    from htspg.params import params_of
+
+    run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
+    algos = {a: params_of(params_class(a)) for a in learner_names()}
+    families = {f: family_params(f) for f in family_names()}
+    return {
+        "run": [p.name for p in run],
+        "algo": sorted({p.name for ps in algos.values() for p in ps}),
+        "family": sorted({p.name for ps in families.values() for p in ps}),
+    }
+
+
+def _add_train(sub: Any) -> None:
+    from htspg.distributions import family_names, family_params
+    from htspg.experiments.config import TrainConfig, run_fields
+    from htspg.experiments.learners import learner_names, params_class
+    from htspg.flags import add_param_flags, grouped
+    from htspg.params import params_of
 
     t = sub.add_parser(
         "train",
         help="train one configuration on several seeds",
         description="Train one (env, algo, policy) on several seeds stepped together. Writes "
         "OUT/<env>/<algo>-<policy>/seed_<k>/ with config.json, progress.csv, summary.json and "
-        "checkpoint.npz; an interrupted run resumes from its checkpoint.",
+        "checkpoint.npz; an interrupted run resumes from its checkpoint. Every flag but --out, "
+        "--restart and --json is a config field; unset, it takes the task's default.",
         epilog=_defaults_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    t.add_argument("--env", default="mario", help=f"task: {', '.join(TASKS)} (default mario)")
-    t.add_argument(
-        "--algo", default="htspg", help=f"algorithm: {', '.join(ALGORITHMS)} (default htspg)"
-    )
-    t.add_argument(
-        "--policy", default="cauchy", help=f"family: {', '.join(family_names())} (default cauchy)"
-    )
+    run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
+    for p in run:
+        if p.name in ("env", "algo", "policy"):
+            choices = {"algo": learner_names(), "policy": family_names()}.get(p.name)
+            listed = f" ({', '.join(choices)})" if choices else ""
+            t.add_argument(p.flag, default=p.default, help=f"{p.doc}{listed} (default {p.default})")
     t.add_argument("--seeds", default="0", help="seeds, e.g. 0-9 or 0,3,5 (default 0)")
-    t.add_argument("--iterations", type=_positive_int, help="parameter updates")
-    t.add_argument("--batch-size", type=_positive_int, help="trajectories per batch (B)")
-    t.add_argument("--lr", type=_float, help="step size η")
-    t.add_argument("--beta", type=_float, help="momentum / tracking parameter β")
-    t.add_argument("--gamma", type=_float, help="discount factor γ in (0, 1)")
-    t.add_argument("--sigma", type=_float, help="policy scale σ")
-    t.add_argument("--learn-sigma", action="store_true", default=None, help="learn log σ too")
-    t.add_argument("--location", choices=["linear", "mlp"], help="location function")
-    t.add_argument("--nu", type=_float, help="Student-t degrees of freedom (default 2)")
-    t.add_argument("--shape", type=_float, help="generalized-Gaussian shape β (default 1.5)")
-    t.add_argument(
-        "--independent-batches",
-        action="store_true",
-        default=None,
-        help="HT-SPG: draw the batch at θ_{k-1} independently (ablation)",
+    add_param_flags(t, [(p, []) for p in run], skip=("env", "algo", "policy", "seeds"))
+    algos = {a: params_of(params_class(a)) for a in learner_names()}
+    add_param_flags(
+        t.add_argument_group("algorithm hyperparameters ([which algorithms take it])"),
+        grouped(algos),
     )
-    t.add_argument("--alpha", type=_float, help="STORM-PG momentum α (default 0.9)")
-    t.add_argument("--initial-batch-size", type=int, help="STORM-PG initial batch S0 (0: 4B)")
-    t.add_argument("--horizon", type=int, help="STORM-PG fixed horizon H (0: round(E[T]))")
-    t.add_argument("--weight-clip", type=_float, help="STORM-PG importance-weight cap (0: none)")
-    t.add_argument("--eval-every", type=_positive_int, help="iterations between evaluations")
-    t.add_argument(
-        "--eval-every-steps",
-        type=int,
-        help="evaluate each time a seed crosses a multiple of N steps",
-    )
-    t.add_argument("--tag", help="variant name appended to the run folder")
-    t.add_argument("--eval-episodes", type=_positive_int, help="episodes per evaluation")
-    t.add_argument(
-        "--final-eval-episodes", type=_positive_int, help="episodes for the final policy"
-    )
-    t.add_argument(
-        "--checkpoint-every", type=int, help="iterations between checkpoints (0: every 30 s)"
-    )
-    t.add_argument(
-        "--max-env-steps", type=int, help="stop each seed once it has simulated this many steps"
-    )
-    t.add_argument("--max-kl", type=_float, help="TRPO/LOGO trust-region KL bound (0.01)")
-    t.add_argument("--delta0", type=_float, help="LOGO's initial guidance KL bound δ0 (0.01)")
-    t.add_argument("--demos", help="demonstrations file (default: the packaged Hopper ones)")
-    t.add_argument(
-        "--min-batch-steps",
-        type=int,
-        help="TRPO/LOGO: draw batches of B trajectories until a seed has this many steps",
-    )
-    t.add_argument(
-        "--bc-warm-start",
-        action="store_true",
-        default=None,
-        help="start from a behaviour-cloning fit of the demonstrations",
-    )
-    t.add_argument("--bc-steps", type=int, help="Adam steps of the BC warm start (300)")
-    t.add_argument(
-        "--guidance",
-        type=_float,
-        help="HT-SPG: initial weight of the discriminator reward -log D (0: none)",
-    )
+    families = {f: family_params(f) for f in family_names()}
+    add_param_flags(t.add_argument_group("policy family parameters"), grouped(families))
     t.add_argument("--out", default="runs", help="output folder (default runs)")
     t.add_argument("--restart", action="store_true", help="ignore existing checkpoints, start over")
     t.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
+
+def _add_evaluate(sub: Any) -> None:
     e = sub.add_parser("evaluate", help="evaluate trained policies on fresh episodes")
     e.add_argument("run_dir", help="a seed folder, or a folder holding seed_* folders")
     e.add_argument(
@@ -167,18 +150,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
 
+
+def _add_plot(sub: Any) -> None:
     p = sub.add_parser("plot", help="plot every configuration found under a folder")
     p.add_argument("dir", help="a folder of run folders (as written by train)")
     p.add_argument("--out", help="PNG path (default DIR/curves.png)")
     p.add_argument("--statistic", choices=["mean", "iqm"], default="mean")
 
+
+def _add_list(sub: Any) -> None:
     sub.add_parser("list", help="list the figures, tasks, algorithms and policy families")
 
-    d = sub.add_parser("demo", help="the quickstart job: HT-SPG vs RPG on Mario and PMC")
-    d.add_argument("--out", default="runs/demo")
-    d.add_argument("--seeds", default="0-9")
-    _add_executor_arguments(d)
 
+def _add_reproduce(sub: Any) -> None:
     r = sub.add_parser(
         "reproduce",
         help="reproduce a figure of the paper (see `htspg list`), or all of them",
@@ -189,8 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "figure",
-        help="parametrization, sparse-1d, demo, hopper, hopper-snapshots, peers-heavy-tailed "
-        "(needs htspg[peers]) or all (the 1-D figures)",
+        help="headline, parametrization, sparse-1d, hopper, hopper-snapshots, "
+        "peers-heavy-tailed (needs htspg[sb3]) or all (the 1-D figures)",
     )
     r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
     r.add_argument(
@@ -203,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--with-peers",
         action="store_true",
         help="add Stable-Baselines3 PPO and SAC (default hyperparameters, the panel's step "
-        "budget) to the sparse 1-D panels; needs htspg[peers]",
+        "budget) to the sparse 1-D panels; needs htspg[sb3]",
     )
     r.add_argument("--out", default="runs/reproduce", help="output folder")
     r.add_argument(
@@ -214,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_executor_arguments(r)
 
+
+def _add_tune(sub: Any) -> None:
     tn = sub.add_parser(
         "tune",
         help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
@@ -225,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     _add_executor_arguments(tn)
 
+
+def _add_render(sub: Any) -> None:
     rd = sub.add_parser(
         "render",
         help="render a Sparse Hopper run's final policy to a GIF or MP4",
@@ -239,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--fps", type=_positive_int, default=25, help="frames per second")
     rd.add_argument("--every", type=_positive_int, default=2, help="render every N-th step")
 
+
+def _add_sweep(sub: Any) -> None:
     s = sub.add_parser(
         "sweep",
         help="run a grid of configurations described in a JSON file",
@@ -254,10 +244,32 @@ def build_parser() -> argparse.ArgumentParser:
     _add_executor_arguments(s)
     s.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
-    from htspg.demos import add_demos_parser
 
-    add_demos_parser(sub)
-    return parser
+def _add_demonstrations(sub: Any) -> None:
+    from htspg.demos import DEFAULT_PATH
+
+    d = sub.add_parser(
+        "demonstrations",
+        help="make or show the Sparse Hopper demonstrations (docs/design.md §5)",
+    )
+    ds = d.add_subparsers(dest="demonstrations_command", required=True)
+    m = ds.add_parser(
+        "make",
+        help="train a dense-reward PPO demonstrator and record its episodes",
+        description="Train SB3 PPO on dense Hopper-v5 until the mean return of its last "
+        "WINDOW training episodes reaches TARGET (about 5 minutes on 2 cores), then record "
+        "EPISODES deterministic episodes on htspg/SparseHopper-v0 into OUT (.npz) with its "
+        "provenance (.json beside it).",
+    )
+    m.add_argument("--out", default=str(DEFAULT_PATH), help="the .npz to write")
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--max-steps", type=int, default=400_000)
+    m.add_argument("--target-return", type=float, default=1300.0)
+    m.add_argument("--window", type=int, default=20)
+    m.add_argument("--episodes", type=int, default=5)
+    s = ds.add_parser("show", help="print a demonstrations file's episodes and provenance")
+    s.add_argument("path", nargs="?", default=str(DEFAULT_PATH))
+    s.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
@@ -289,11 +301,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             "evaluate": _evaluate,
             "plot": _plot,
             "list": _list,
-            "demo": _demo,
             "reproduce": _reproduce,
             "render": _render,
             "tune": _tune,
-            "demos": _demos,
+            "demonstrations": _demonstrations,
             "sweep": _sweep,
         }[args.command](args)
     except HtspgError as exc:
@@ -310,43 +321,12 @@ def _emit(obj: Any) -> None:
 
 def _train(args: argparse.Namespace) -> int:
     from htspg.experiments.config import make_config, parse_seeds
-    from htspg.experiments.runner import train
+    from htspg.experiments.training import train
+    from htspg.flags import given
 
-    config = make_config(
-        args.env,
-        args.algo,
-        args.policy,
-        seeds=parse_seeds(args.seeds),
-        iterations=args.iterations,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        beta=args.beta,
-        gamma=args.gamma,
-        sigma=args.sigma,
-        learn_sigma=args.learn_sigma,
-        location=args.location,
-        nu=args.nu,
-        shape=args.shape,
-        independent_batches=args.independent_batches,
-        eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes,
-        final_eval_episodes=args.final_eval_episodes,
-        checkpoint_every=args.checkpoint_every,
-        max_env_steps=args.max_env_steps,
-        alpha=args.alpha,
-        initial_batch_size=args.initial_batch_size,
-        horizon=args.horizon,
-        weight_clip=args.weight_clip,
-        eval_every_steps=args.eval_every_steps,
-        max_kl=args.max_kl,
-        delta0=args.delta0,
-        demos=args.demos,
-        min_batch_steps=args.min_batch_steps,
-        bc_warm_start=args.bc_warm_start,
-        bc_steps=args.bc_steps,
-        guidance=args.guidance,
-        tag=args.tag,
-    )
+    names = [n for group in train_flags().values() for n in group]
+    values = given(args, [n for n in names if n not in ("env", "algo", "policy", "seeds")])
+    config = make_config(args.env, args.algo, args.policy, seeds=parse_seeds(args.seeds), **values)
     result = train(config, args.out, restart=args.restart)
     if args.json:
         _emit(result.to_json())
@@ -362,7 +342,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from htspg.experiments.inspect import evaluate_run_dir
+    from htspg.experiments.finished_runs import evaluate_run_dir
 
     results = evaluate_run_dir(Path(args.run_dir), args.episodes, args.seed)
     if args.json:
@@ -377,7 +357,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from htspg.experiments.inspect import plot_dir
+    from htspg.experiments.finished_runs import plot_dir
 
     path = plot_dir(Path(args.dir), Path(args.out) if args.out else None, args.statistic)
     print(f"wrote {path}", file=sys.stderr)
@@ -397,24 +377,8 @@ def _list(args: argparse.Namespace) -> int:
     for name, env_id in ENV_IDS.items():
         print(f"  {name:<22} {env_id}")
     print("algorithms:  " + ", ".join(ALGORITHMS))
-    print("peers:       sb3-ppo (every family), sb3-sac (gaussian); need htspg[peers]")
+    print("peers:       sb3-ppo (every family), sb3-sac (gaussian); need htspg[sb3]")
     print("policies:    " + ", ".join(family_names()))
-    return 0
-
-
-def _demo(args: argparse.Namespace) -> int:
-    from htspg.experiments.catalog import figure
-    from htspg.experiments.config import parse_seeds
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.figures import run_figure
-
-    out = Path(args.out)
-    executor = make_executor(args.executor, args.workers, args.address)
-    run_figure(figure("demo"), out, seeds=parse_seeds(args.seeds), executor=executor)
-    print(
-        f"wrote {out / 'demo.png'}, {out / 'demo.md'} and {out / 'results.json'}", file=sys.stderr
-    )
-    print((out / "demo.md").read_text())
     return 0
 
 
@@ -435,16 +399,14 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
-    from htspg.algorithms import PEER_ALGORITHMS
+    from htspg.experiments.learners import PEERS
 
-    if args.with_peers or any(e.algo in PEER_ALGORITHMS for fig in figures for e in fig.entries):
+    if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
         from htspg.experiments.peers import require_sb3
 
         require_sb3()
     if args.with_peers:
-        from htspg.experiments.peers import with_peers
-
-        peered = [with_peers(fig) for fig in figures]
+        peered = [catalog.with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
             if new is fig:
                 print(f"note: {fig.name} has no sparse 1-D task panel; no peers", file=sys.stderr)
@@ -492,10 +454,29 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demos(args: argparse.Namespace) -> int:
-    from htspg.demos import run_demos_command
+def _demonstrations(args: argparse.Namespace) -> int:
+    from htspg.demos import Demonstrations, describe, make_demonstrations
 
-    return run_demos_command(args)
+    if args.demonstrations_command == "make":
+        command = " ".join(["htspg", *sys.argv[1:]]) if sys.argv[1:2] == [args.command] else ""
+        demos = make_demonstrations(
+            args.out,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            target_return=args.target_return,
+            window=args.window,
+            episodes=args.episodes,
+            command=command,
+        )
+        print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}", file=sys.stderr)
+        _emit(demos.summary())
+        return 0
+    demos = Demonstrations.load(args.path)
+    if args.json:
+        _emit({"path": args.path, **demos.summary(), "provenance": demos.provenance})
+        return 0
+    print(describe(demos, args.path))
+    return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:

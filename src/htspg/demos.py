@@ -9,7 +9,7 @@ each step keeps the sparse reward, the dense reward and the torso's x.
 
 The file is a small ``.npz`` (observations, actions, rewards, episode lengths) with its
 provenance — the command that made it, the seed, the returns, the package versions — inside
-and beside it as ``.json``. ``htspg demos make`` writes it, ``htspg demos show`` reads it.
+and beside it as ``.json``. ``htspg demonstrations make`` writes it, ``htspg demonstrations show`` reads it.
 """
 
 from __future__ import annotations
@@ -246,55 +246,6 @@ def make_demonstrations(
     demos = Demonstrations(**{n: getattr(demos, n) for n in ARRAYS}, provenance=provenance)
     demos.save(out)
     return demos
-
-
-def add_demos_parser(subparsers: Any) -> None:
-    """The ``htspg demos make|show`` subcommands, added to the CLI's subparsers."""
-    d = subparsers.add_parser(
-        "demos", help="make or show the Sparse Hopper demonstrations (SPEC §5)"
-    )
-    ds = d.add_subparsers(dest="demos_command", required=True)
-    m = ds.add_parser(
-        "make",
-        help="train a dense-reward PPO demonstrator and record its episodes",
-        description="Train SB3 PPO on dense Hopper-v5 until the mean return of its last "
-        "WINDOW training episodes reaches TARGET (about 5 minutes on 2 cores), then record "
-        "EPISODES deterministic episodes on htspg/SparseHopper-v0 into OUT (.npz) with its "
-        "provenance (.json beside it).",
-    )
-    m.add_argument("--out", default=str(DEFAULT_PATH), help="the .npz to write")
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--max-steps", type=int, default=400_000)
-    m.add_argument("--target-return", type=float, default=1300.0)
-    m.add_argument("--window", type=int, default=20)
-    m.add_argument("--episodes", type=int, default=5)
-    s = ds.add_parser("show", help="print a demonstrations file's episodes and provenance")
-    s.add_argument("path", nargs="?", default=str(DEFAULT_PATH))
-    s.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-def run_demos_command(args: argparse.Namespace) -> int:
-    """Run ``htspg demos make`` or ``htspg demos show``."""
-    if args.demos_command == "make":
-        command = " ".join(["htspg", *sys.argv[1:]]) if sys.argv[1:2] == ["demos"] else ""
-        demos = make_demonstrations(
-            args.out,
-            seed=args.seed,
-            max_steps=args.max_steps,
-            target_return=args.target_return,
-            window=args.window,
-            episodes=args.episodes,
-            command=command,
-        )
-        print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}", file=sys.stderr)
-        print(json.dumps(demos.summary()))
-        return 0
-    demos = Demonstrations.load(args.path)
-    if args.json:
-        print(json.dumps({"path": args.path, **demos.summary(), "provenance": demos.provenance}))
-        return 0
-    print(describe(demos, args.path))
-    return 0
 
 
 def describe(demos: Demonstrations, path: str | Path = "") -> str:

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from torch.distributions import Cauchy, Distribution, Gumbel, Laplace, Normal, StudentT, constraints
 
 from htspg.errors import HtspgError, choice_error
+from htspg.params import Param, callable_params
 
 
 class Logistic(Distribution):
@@ -168,7 +169,12 @@ _FAMILIES: dict[str, FamilyFactory] = {}
 
 
 def register_family(name: str) -> Callable[[FamilyFactory], FamilyFactory]:
-    """Register a factory ``(**params) -> Family`` under ``name``."""
+    """Register a factory ``(**params) -> Family`` under ``name``.
+
+    The factory's keyword parameters, with their defaults, are the family's shape parameters;
+    each is documented in an ``Args:`` section of the factory's docstring, which becomes the
+    help of its ``htspg train`` flag (:func:`family_params`).
+    """
 
     def decorate(factory: FamilyFactory) -> FamilyFactory:
         _FAMILIES[name] = factory
@@ -182,8 +188,15 @@ def family_names() -> list[str]:
     return list(_FAMILIES)
 
 
+def family_params(name: str) -> list[Param]:
+    """The shape parameters of family ``name``: names, types, defaults and docs."""
+    if name not in _FAMILIES:
+        raise choice_error("policy family", name, family_names())
+    return callable_params(_FAMILIES[name])
+
+
 def make_family(name: str, **params: float) -> Family:
-    """The family ``name`` with shape parameters ``params`` (e.g. ``nu`` or ``beta``)."""
+    """The family ``name`` with shape parameters ``params`` (e.g. ``nu`` or ``shape``)."""
     if name not in _FAMILIES:
         raise choice_error("policy family", name, family_names())
     try:
@@ -211,6 +224,11 @@ def _laplace() -> Family:
 
 @register_family("student-t")
 def _student_t(nu: float = 2.0) -> Family:
+    """Student's t.
+
+    Args:
+        nu: Student-t degrees of freedom ν > 0 (ν = 1 is the Cauchy; smaller is heavier)
+    """
     if not nu > 0:
         raise HtspgError(f"student-t degrees of freedom nu={nu} must be > 0")
     return Family(
@@ -232,9 +250,16 @@ def _logistic() -> Family:
 
 
 @register_family("gen-gaussian")
-def _gen_gaussian(beta: float = 1.5) -> Family:
-    if not beta > 0:
-        raise HtspgError(f"gen-gaussian shape beta={beta} must be > 0")
+def _gen_gaussian(shape: float = 1.5) -> Family:
+    """The generalized Gaussian, density ∝ exp(−|z|^β).
+
+    Args:
+        shape: generalized-Gaussian shape β > 0 (2: Gaussian, 1: Laplace; β < 2 is heavier
+            than Gaussian)
+    """
+    if not shape > 0:
+        raise HtspgError(f"gen-gaussian shape={shape} must be > 0")
+    beta = shape
 
     def noise(rng: np.random.Generator, shape: tuple[int, ...]) -> NDArray[np.float64]:
         magnitude = rng.gamma(1.0 / beta, 1.0, shape) ** (1.0 / beta)
@@ -246,7 +271,7 @@ def _gen_gaussian(beta: float = 1.5) -> Family:
         noise,
         "gennorm",
         (beta,),
-        {"beta": beta},
+        {"shape": beta},
     )
 
 

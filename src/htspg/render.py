@@ -16,14 +16,17 @@ import argparse
 import io
 import os
 import sys
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from htspg.errors import HtspgError
+
+if TYPE_CHECKING:
+    from htspg.experiments.runfolder import FinishedRun
 
 Frame = NDArray[np.uint8]
 
@@ -38,11 +41,10 @@ class Episode:
     sparse_return: float
 
 
-def load_run(run_dir: Path | str) -> tuple[Any, NDArray[np.float64]]:
-    """The policy and final parameters θ of a seed folder written by ``train``."""
-    from htspg.experiments.config import TrainConfig
-    from htspg.experiments.runner import build
-    from htspg.experiments.store import CHECKPOINT_NAME, load_checkpoint, read_json
+def renderable_run(run_dir: Path | str) -> FinishedRun:
+    """A seed folder (or the first seed of a configuration folder) written by ``train``, of a
+    task that can be rendered, read back."""
+    from htspg.experiments.runfolder import load_run
 
     folder = Path(run_dir)
     if not (folder / "config.json").exists():
@@ -50,21 +52,13 @@ def load_run(run_dir: Path | str) -> tuple[Any, NDArray[np.float64]]:
         if not seeds:
             raise HtspgError(f"{folder} is not a seed folder (no config.json) and holds none")
         folder = seeds[0]
-    raw = read_json(folder / "config.json")
-    known = {f.name for f in fields(TrainConfig)}
-    values = {k: v for k, v in raw.items() if k in known}
-    values["seeds"], values["hidden"] = (int(raw["seed"]),), tuple(values.get("hidden", ()))
-    config = TrainConfig(**values)
-    if config.env != "hopper":
-        raise HtspgError(f"{folder} trained on {config.env}; rendering needs a Sparse Hopper run")
-    if (folder / "summary.json").exists():
-        theta = np.asarray(read_json(folder / "summary.json")["theta"], dtype=np.float64)
-    elif (folder / CHECKPOINT_NAME).exists():
-        arrays, _ = load_checkpoint(folder / CHECKPOINT_NAME)
-        theta = np.asarray(arrays["state_theta"], dtype=np.float64)
-    else:
-        raise HtspgError(f"{folder} has neither a summary.json nor a checkpoint")
-    return build(config).policy, theta
+    run = load_run(folder)
+    if not run.task.renderable:
+        raise HtspgError(
+            f"{folder} trained on {run.config.env}, which has no MuJoCo scene; rendering needs "
+            "a Sparse Hopper run"
+        )
+    return run
 
 
 def play(
@@ -79,13 +73,14 @@ def play(
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     import gymnasium as gym
 
-    import htspg.envs  # noqa: F401  (registers htspg/SparseHopper-v0)
+    import htspg.envs  # noqa: F401  (registers the tasks' Gymnasium ids)
 
-    policy, theta = load_run(run_dir)
-    actor = policy.numpy_actor(theta[None])
+    run = renderable_run(run_dir)
+    policy, task = run.policy, run.task
+    actor = policy.numpy_actor(run.theta[None])
     rng = np.random.default_rng(seed)
     env = gym.make(
-        "htspg/SparseHopper-v0",
+        task.env_id,
         render_mode="rgb_array",
         width=size,
         height=size,
@@ -101,7 +96,7 @@ def play(
                 frame_steps.append(t)
             noise = policy.family.standard_noise(rng, (1, policy.act_dim))
             action = actor(np.asarray(obs, dtype=np.float64)[None], np.zeros(1, np.int64), noise)
-            obs, reward, terminated, truncated, _ = env.step(np.clip(action[0], -1.0, 1.0))
+            obs, reward, terminated, truncated, _ = env.step(task.clip_action(action)[0])
             total += float(reward)
             t += 1
             done = terminated or truncated

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +19,9 @@ from htspg.errors import HtspgError
 from htspg.estimators import GradientEstimate, random_horizon_gradient
 from htspg.policies import Policy
 from htspg.rollout import Batch, RolloutNoise, draw_noise, rollout
+
+if TYPE_CHECKING:
+    from htspg.demos import Demonstrations
 
 Array = NDArray[np.float64]
 State = dict[str, Array]
@@ -33,6 +37,8 @@ class Sampler:
         rngs: one training generator per seed.
         batch_size: trajectories per seed and batch (B).
         gamma: discount factor γ; horizons are ``Geom(1 - γ^½)``.
+        demonstrations: the demonstrations an algorithm learns from (LOGO, HT-SPG's
+            guidance), as arrays; None when the run has none.
     """
 
     task: BatchedTask
@@ -40,6 +46,7 @@ class Sampler:
     rngs: list[np.random.Generator]
     batch_size: int
     gamma: float
+    demonstrations: Demonstrations | None = None
 
     def draw(self, batch_size: int | None = None, horizon: int | None = None) -> RolloutNoise:
         """Fresh randomness ξ for one batch per seed: random horizons, or ``horizon`` steps.
@@ -98,9 +105,18 @@ def norms(values: Array) -> Array:
 
 
 class Algorithm(ABC):
-    """An update rule over the shared sampler and estimator."""
+    """An update rule over the shared sampler and estimator.
 
-    name: str
+    Subclasses are dataclasses whose fields are the algorithm's hyperparameters, each with a
+    docstring under it (:mod:`htspg.params`: the field is the config value, the help text and
+    the ``htspg train`` flag) and checked in ``__post_init__``.
+    """
+
+    name: ClassVar[str]
+
+    def needs_demonstrations(self) -> bool:
+        """Whether :attr:`Sampler.demonstrations` must be given (LOGO, guided HT-SPG)."""
+        return False
 
     @abstractmethod
     def initial_state(self, theta0: Array) -> State:

@@ -1,16 +1,17 @@
 """HT-SPG, Algorithm 1: momentum-based gradient tracking over coupled trajectory pairs.
 
 With ``guidance > 0`` (HT-SPG with demonstrations), the return of the eq. 9 estimator gets a
-LOGO-style guidance term: each step's reward becomes ``r + w_k·(−log D(s, a))``, D a
-discriminator trained as LOGO's (one Adam step an iteration, batch pairs labelled 1,
-demonstration pairs 0), and the weight w_k follows LOGO's δ schedule from ``w_0 = guidance``
-(:func:`~htspg.algorithms.logo.delta_schedule`). Both batches of the coupled pair are scored
-with the same D and weight, so the pair stays coupled.
+LOGO-style guidance term (:mod:`htspg.guidance`): each step's reward becomes
+``r + w_k·(−log D(s, a))``, D a discriminator trained as LOGO's (one Adam step an iteration,
+batch pairs labelled 1, demonstration pairs 0), and the weight w_k follows LOGO's δ schedule
+from ``w_0 = guidance`` with LOGO's settings. Both batches of the coupled pair are scored with
+the same D and weight, so the pair stays coupled.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -23,9 +24,10 @@ from htspg.algorithms.base import (
     check_finite,
     norms,
 )
-from htspg.algorithms.logo import LOGO, delta_schedule, initial_history
-from htspg.discriminator import AdamState, adam_step
+from htspg.errors import HtspgError
 from htspg.estimators import GradientEstimate, random_horizon_gradient
+from htspg.guidance import STATE_KEYS, Guidance, GuidanceSettings, guidance_state
+from htspg.params import check_interval, check_nonnegative, check_positive
 from htspg.rollout import Batch
 
 
@@ -45,51 +47,50 @@ class HTSPG(Algorithm):
     share their randomness ξ_k — horizons, reset states and standardized action noise — so
     that the difference term is small when θ_k is close to θ_{k-1} (the argument after eq.
     15); ``independent_batches`` draws the second batch afresh instead (an ablation).
-
-    Attributes:
-        lr: step size η.
-        beta: tracking parameter β (the paper's example: 0.2).
-        independent_batches: draw ξ for θ_{k-1} independently of ξ for θ_k.
-        guidance: w_0, the initial weight of the discriminator reward (0: no guidance).
-        demos: the demonstrations file of the guidance term (empty: the packaged ones).
     """
 
-    lr: float
+    lr: float = 1e-5
+    """step size η of eq. 14 (gradients scale like 1/σ², so η does too)"""
     beta: float = 0.2
+    """tracking parameter β ∈ (0, 1] of eq. 13 (the paper's example: 0.2)"""
     independent_batches: bool = False
+    """draw the batch at θ_{k-1} independently of the one at θ_k (an ablation)"""
     guidance: float = 0.0
-    demos: str = ""
-    name: str = "htspg"
-    _logo: LOGO | None = field(default=None, init=False, repr=False, compare=False)
+    """w_0, the initial weight of the discriminator reward −log D(s, a) added to the reward,
+    decayed by LOGO's δ schedule (0: no guidance term; needs demonstrations)"""
+
+    name: ClassVar[str] = "htspg"
+    _guidance: Guidance | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        check_positive("lr", self.lr)
+        check_interval("beta", self.beta, 0.0, 1.0, "(]")
+        check_nonnegative("guidance", self.guidance, "no guidance term")
+
+    def needs_demonstrations(self) -> bool:
+        """With a guidance term: its discriminator learns from the demonstrations."""
+        return self.guidance > 0
 
     def initial_state(self, theta0: Array) -> State:
-        """θ0, θ_{-1} = θ0 and g = 0; with guidance also w_0, D (drawn on the first
-        iteration), its Adam moments and LOGO's return history."""
+        """θ0, θ_{-1} = θ0 and g = 0; with guidance also w_0 and the guidance state (D is
+        drawn on the first iteration)."""
         state = {
             "theta": theta0.copy(),
             "theta_prev": theta0.copy(),
             "tracking": np.zeros_like(theta0),
         }
         if self.guidance:
-            seeds = len(theta0)
-            empty = np.zeros((seeds, 0))
-            guide = self._guide()
-            state.update(
-                disc=empty,
-                disc_m=empty,
-                disc_v=empty,
-                disc_step=np.zeros(seeds),
-                weight=np.full(seeds, self.guidance),
-                history=np.tile(initial_history(guide.window), (seeds, 1)),
-                iteration=np.zeros(seeds),
-            )
+            state.update(guidance_state(GuidanceSettings(), len(theta0), "weight", self.guidance))
         return state
 
-    def _guide(self) -> LOGO:
-        """The LOGO object whose discriminator, demonstrations and schedule are reused."""
-        if self._logo is None:
-            self._logo = LOGO(demos=self.demos, delta0=self.guidance)
-        return self._logo
+    def _guide(self, sampler: Sampler) -> Guidance:
+        """The guidance of this run's task and demonstrations, built once."""
+        if self._guidance is None:
+            demos = sampler.demonstrations
+            if demos is None:
+                raise HtspgError("HT-SPG with guidance > 0 needs demonstrations")
+            self._guidance = Guidance(GuidanceSettings(), sampler.task, demos.obs, demos.action)
+        return self._guidance
 
     def _estimate(self, sampler: Sampler, theta: Array, batch: Batch) -> GradientEstimate:
         grad = random_horizon_gradient(sampler.policy, theta, batch, sampler.gamma)
@@ -100,36 +101,19 @@ class HTSPG(Algorithm):
         self, state: State, sampler: Sampler, now: Batch, prev: Batch
     ) -> tuple[State, Batch, Batch]:
         """Add ``w_k·(−log D)`` to both batches' rewards; step D and the weight schedule."""
-        guide, task = self._guide(), sampler.task
-        disc = guide.discriminator(task)
-        demo_pairs = guide.demonstration_pairs(task)
+        guide = self._guide(sampler)
         new = {k: v.copy() for k, v in state.items()}
-        if not new["disc"].shape[1]:
-            weights = np.stack([disc.initial_params(rng) for rng in sampler.rngs])
-            new.update(disc=weights, disc_m=np.zeros_like(weights), disc_v=np.zeros_like(weights))
+        guide.ensure_discriminator(new, sampler.rngs)
         average_return = now.per_seed(now.episode_return)
         rewards = {id(b): b.reward.copy() for b in (now, prev)}
         for s in range(len(new["theta"])):
-            weight, new["history"][s] = delta_schedule(
-                float(new["weight"][s]),
-                new["history"][s],
-                int(new["iteration"][s]),
-                float(average_return[s]),
-                warmup=guide.warmup,
-                decay=guide.decay,
-                floor=guide.delta_floor,
-            )
-            new["weight"][s] = weight
+            weight = guide.schedule(new, s, "weight", float(average_return[s]))
             for b in (now, prev):
                 steps = b.seed_slices()[s]
-                pairs = np.concatenate([b.obs[steps], task.clip_action(b.action[steps])], axis=1)
-                rewards[id(b)][steps] += weight * disc.guidance_reward(new["disc"][s], pairs)
+                pairs = guide.pairs(b.obs[steps], b.action[steps])
+                rewards[id(b)][steps] += weight * guide.reward(new, s, pairs)
             steps = now.seed_slices()[s]
-            pairs = np.concatenate([now.obs[steps], task.clip_action(now.action[steps])], axis=1)
-            _, d_grad = disc.loss_and_grad(new["disc"][s], pairs, demo_pairs)
-            adam = AdamState(new["disc_m"][s], new["disc_v"][s], int(new["disc_step"][s]))
-            new["disc"][s], adam = adam_step(new["disc"][s], d_grad, adam, guide.discriminator_lr)
-            new["disc_m"][s], new["disc_v"][s], new["disc_step"][s] = adam.m, adam.v, adam.step
+            guide.train_discriminator(new, s, guide.pairs(now.obs[steps], now.action[steps]))
             new["iteration"][s] += 1
         return new, replace(now, reward=rewards[id(now)]), replace(prev, reward=rewards[id(prev)])
 
@@ -143,8 +127,7 @@ class HTSPG(Algorithm):
             guided, now_batch_g, prev_batch_g = self.guided_batches(
                 state, sampler, now_batch, sampler.sample(state["theta_prev"], xi_prev)
             )
-            own = ("theta", "theta_prev", "tracking")
-            extra = {k: v for k, v in guided.items() if k not in own}
+            extra = {k: guided[k] for k in (*STATE_KEYS, "weight")}
             now = self._estimate(sampler, state["theta"], now_batch_g)
             prev = self._estimate(sampler, state["theta_prev"], prev_batch_g)
             now = GradientEstimate(now.grad, now_batch)  # curves report the task's reward

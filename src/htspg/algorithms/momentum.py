@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from htspg.algorithms.base import Algorithm, Array, IterationStats, Sampler, State, norms
+from htspg.params import check_interval, check_positive
 
 
 def momentum_direction(g_prev: Array, grad: Array, beta: float) -> Array:
@@ -16,16 +18,18 @@ def momentum_direction(g_prev: Array, grad: Array, beta: float) -> Array:
 
 @dataclass
 class Momentum(Algorithm):
-    """Exponential averaging of the gradient estimates, started at g = 0.
+    """Exponential averaging of the gradient estimates, started at g = 0."""
 
-    Attributes:
-        lr: step size η.
-        beta: momentum parameter β (the weight of the fresh estimate).
-    """
-
-    lr: float
+    lr: float = 1e-5
+    """step size η of eq. 12"""
     beta: float = 0.2
-    name: str = "momentum"
+    """momentum parameter β ∈ (0, 1] of eq. 11, the weight of the fresh estimate"""
+
+    name: ClassVar[str] = "momentum"
+
+    def __post_init__(self) -> None:
+        check_positive("lr", self.lr)
+        check_interval("beta", self.beta, 0.0, 1.0, "(]")
 
     def initial_state(self, theta0: Array) -> State:
         """θ0 and g = 0."""

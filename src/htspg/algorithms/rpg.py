@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from htspg.algorithms.base import Algorithm, Array, IterationStats, Sampler, State, norms
+from htspg.params import check_positive
 
 
 def rpg_update(theta: Array, grad: Array, lr: float) -> Array:
@@ -16,14 +18,15 @@ def rpg_update(theta: Array, grad: Array, lr: float) -> Array:
 
 @dataclass
 class RPG(Algorithm):
-    """Random-horizon policy gradient (Zhang et al. 2020) with a constant step size.
+    """Random-horizon policy gradient (Zhang et al. 2020) with a constant step size."""
 
-    Attributes:
-        lr: step size η.
-    """
+    lr: float = 1e-5
+    """step size η of eq. 10 (gradients scale like 1/σ², so η does too)"""
 
-    lr: float
-    name: str = "rpg"
+    name: ClassVar[str] = "rpg"
+
+    def __post_init__(self) -> None:
+        check_positive("lr", self.lr)
 
     def initial_state(self, theta0: Array) -> State:
         """Only θ."""

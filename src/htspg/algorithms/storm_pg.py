@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from htspg.algorithms.base import (
     norms,
 )
 from htspg.estimators import gpomdp_gradient, importance_weights, off_policy_gpomdp_gradient
+from htspg.params import check_integer, check_interval, check_nonnegative, check_positive
 
 
 def storm_direction(g_prev: Array, grad_now: Array, grad_prev_is: Array, alpha: float) -> Array:
@@ -39,24 +41,29 @@ class StormPG(Algorithm):
 
     The first iteration samples S0 trajectories at θ0 and sets g0 to their mean estimate;
     every later iteration samples B trajectories at θ_k and reuses them at θ_{k−1} through
-    per-step importance weights w_h = Π_{t≤h} π_{θ_{k−1}}(a_t|s_t) / π_{θ_k}(a_t|s_t).
-
-    Attributes:
-        lr: step size η.
-        alpha: the momentum parameter α.
-        initial_batch_size: S0.
-        horizon: H, the fixed trajectory length.
-        weight_clip: cap on the importance weights (None: no clipping, as in the paper).
-        gamma: discount of the GPOMDP estimate.
+    per-step importance weights w_h = Π_{t≤h} π_{θ_{k−1}}(a_t|s_t) / π_{θ_k}(a_t|s_t). The
+    GPOMDP discount is the run's γ.
     """
 
-    lr: float
+    lr: float = 1e-5
+    """step size η"""
     alpha: float = 0.9
-    initial_batch_size: int = 64
-    horizon: int = 198
-    weight_clip: float | None = None
-    gamma: float = 0.99
-    name: str = "storm-pg"
+    """STORM-PG's momentum parameter α ∈ [0, 1] (1: plain SGD, 0: SARAH)"""
+    initial_batch_size: int = 0
+    """the initial batch S0 of trajectories (0: 4 × the batch size B)"""
+    horizon: int = 0
+    """the fixed GPOMDP horizon H (0: round(E[T]) of the random horizon, 198 at γ = 0.99)"""
+    weight_clip: float = 0.0
+    """cap on the importance weights (0: no clipping, as in the paper)"""
+
+    name: ClassVar[str] = "storm-pg"
+
+    def __post_init__(self) -> None:
+        check_positive("lr", self.lr)
+        check_interval("alpha", self.alpha, 0.0, 1.0)
+        check_integer("initial_batch_size", self.initial_batch_size, 0)
+        check_integer("horizon", self.horizon, 0)
+        check_nonnegative("weight_clip", self.weight_clip, "no clipping")
 
     def initial_state(self, theta0: Array) -> State:
         """θ0, θ_{-1} = θ0, g = 0 and a flag for the initial batch."""
@@ -71,18 +78,19 @@ class StormPG(Algorithm):
         """First iteration: g0 from S0 trajectories. Later: the STORM recursion. Then a step."""
         theta = state["theta"]
         first = not bool(state["started"][0])
-        size = self.initial_batch_size if first else sampler.batch_size
-        batch = sampler.sample(theta, sampler.draw(size, self.horizon))
-        grad_now = gpomdp_gradient(sampler.policy, theta, batch, self.gamma)
+        size = (self.initial_batch_size or 4 * sampler.batch_size) if first else sampler.batch_size
+        horizon = self.horizon or default_horizon(sampler.gamma)
+        batch = sampler.sample(theta, sampler.draw(size, horizon))
+        grad_now = gpomdp_gradient(sampler.policy, theta, batch, sampler.gamma)
         check_finite("GPOMDP estimate", grad_now)
         if first:
             g = grad_now
         else:
             weights = importance_weights(
-                sampler.policy, state["theta_prev"], theta, batch, self.weight_clip
+                sampler.policy, state["theta_prev"], theta, batch, self.weight_clip or None
             )
             grad_prev_is = off_policy_gpomdp_gradient(
-                sampler.policy, state["theta_prev"], batch, self.gamma, weights
+                sampler.policy, state["theta_prev"], batch, sampler.gamma, weights
             )
             check_finite("importance-weighted GPOMDP estimate", grad_prev_is)
             g = storm_direction(state["tracking"], grad_now, grad_prev_is, self.alpha)

@@ -16,11 +16,19 @@ batch, value network and step are computed from its own data alone.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from htspg.advantages import ValueFunction, gae, standardize
 from htspg.algorithms.base import Algorithm, Array, IterationStats, Sampler, State
+from htspg.params import (
+    check_integer,
+    check_interval,
+    check_layers,
+    check_nonnegative,
+    check_positive,
+)
 from htspg.rollout import Batch, draw_noise, rollout
 from htspg.trust_region import TrustRegionStep, trust_region_step
 
@@ -87,37 +95,46 @@ def collect(
 
 @dataclass
 class TRPO(Algorithm):
-    """Trust-region policy optimization on the environment reward.
+    """Trust-region policy optimization on the environment reward (GAE with the run's γ)."""
 
-    Attributes:
-        gamma: discount of GAE.
-        lam: GAE's λ.
-        max_kl: the trust region's bound on the mean KL(π_θk ‖ π_θ).
-        damping: added to the Fisher matrix in conjugate gradient.
-        cg_iterations: conjugate-gradient iterations.
-        backtracks: line-search halvings tried before the step is rejected.
-        accept_ratio: the fraction of the predicted surrogate gain a step must achieve.
-        value_hidden: hidden layers of the value network.
-        value_iterations: L-BFGS iterations per value fit.
-        value_l2: L2 penalty on the value network's weights.
-        horizon: trajectory length (0: the task's ``max_episode_steps``).
-        min_batch_steps: draw chunks of B trajectories until a seed has this many steps
-            (0: one chunk).
-    """
-
-    gamma: float = 0.99
     lam: float = 0.95
+    """GAE's λ"""
     max_kl: float = 0.01
+    """the trust region's bound on the mean KL(π_θk ‖ π_θ) of a step"""
     damping: float = 0.01
+    """added to the Fisher matrix in conjugate gradient"""
     cg_iterations: int = 10
+    """conjugate-gradient iterations"""
     backtracks: int = 10
+    """line-search halvings tried before the step is rejected"""
     accept_ratio: float = 0.1
+    """the fraction of the predicted surrogate gain a step must achieve"""
     value_hidden: tuple[int, ...] = (64, 64)
+    """hidden layers of the value network"""
     value_iterations: int = 25
+    """L-BFGS iterations per value fit"""
     value_l2: float = 1e-3
+    """L2 penalty on the value network's weights"""
     horizon: int = 0
+    """trajectory length (0: the task's episode length)"""
     min_batch_steps: int = 0
-    name: str = "trpo"
+    """draw chunks of B trajectories an iteration until a seed has this many steps
+    (0: one chunk; LOGO's code draws at least 20 000)"""
+
+    name: ClassVar[str] = "trpo"
+
+    def __post_init__(self) -> None:
+        check_interval("lam", self.lam, 0.0, 1.0)
+        check_positive("max_kl", self.max_kl)
+        check_nonnegative("damping", self.damping)
+        check_integer("cg_iterations", self.cg_iterations, 1)
+        check_integer("backtracks", self.backtracks, 0)
+        check_interval("accept_ratio", self.accept_ratio, 0.0, 1.0)
+        check_layers("value_hidden", self.value_hidden)
+        check_integer("value_iterations", self.value_iterations, 1)
+        check_nonnegative("value_l2", self.value_l2)
+        check_integer("horizon", self.horizon, 0)
+        check_integer("min_batch_steps", self.min_batch_steps, 0)
 
     def initial_state(self, theta0: Array) -> State:
         """θ0 and an empty value network, initialized from each seed's training stream on the
@@ -141,11 +158,11 @@ class TRPO(Algorithm):
         return collect(sampler, theta, horizon, self.min_batch_steps)
 
     def advantages(
-        self, vf: ValueFunction, weights: Array, data: SeedBatch, reward: Array
+        self, vf: ValueFunction, weights: Array, data: SeedBatch, reward: Array, gamma: float
     ) -> tuple[Array, Array]:
         """Standardized GAE advantages and the value targets (GAE returns) of ``reward``."""
         values = vf.predict(weights, data.obs)
-        advantage, returns = gae(reward, values, data.lengths, self.gamma, self.lam)
+        advantage, returns = gae(reward, values, data.lengths, gamma, self.lam)
         return standardize(advantage), returns
 
     def policy_step(
@@ -181,7 +198,7 @@ class TRPO(Algorithm):
         new_theta = theta.copy()
         grad_norm, step_norm = np.zeros(len(theta)), np.zeros(len(theta))
         for s, data in enumerate(seeds_data):
-            advantage, returns = self.advantages(vf, value[s], data, data.reward)
+            advantage, returns = self.advantages(vf, value[s], data, data.reward, sampler.gamma)
             value[s] = vf.fit(value[s], data.obs, returns, self.value_iterations, self.value_l2)
             step = self.policy_step(sampler, theta[s], data, advantage, self.max_kl)
             new_theta[s] = step.theta

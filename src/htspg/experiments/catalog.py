@@ -14,17 +14,14 @@ from pathlib import Path
 from typing import Any
 
 from htspg.distributions import family_names
+from htspg.envs import TASKS
 from htspg.experiments.config import defaults_for
 from htspg.experiments.figures import Entry, Figure
+from htspg.experiments.learners import PEERS
 
 TUNED_DIR = Path(__file__).parent / "tuned"
 TUNING_SEEDS = tuple(range(100, 105))
 REPORT_SEEDS = tuple(range(10))
-#: environment steps simulated per seed (all batches), the same for every entry of a panel
-BUDGETS = {"mario": 1_000_000, "pmc": 1_000_000, "pendulum": 1_000_000, "hopper": 1_000_000}
-QUICK_FACTOR = 0.25
-#: tasks whose ``--quick`` version takes another fraction of the budget (Hopper: ≤ 10 minutes)
-QUICK_FACTORS = {"hopper": 0.1}
 #: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
 #: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
 FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1}
@@ -52,12 +49,14 @@ FAMILY_LABELS = {
 
 def quick_factor(env: str, figure_name: str = "") -> float:
     """The fraction of the step budget that a figure's ``--quick`` version gives a task."""
-    return FIGURE_QUICK_FACTORS.get(figure_name, QUICK_FACTORS.get(env, QUICK_FACTOR))
+    return FIGURE_QUICK_FACTORS.get(figure_name, TASKS[env].quick_factor)
 
 
 def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, Any]:
-    """The step budget of a task, an iteration cap it never reaches, evaluations spaced by steps."""
-    steps = int(BUDGETS[env] * (quick_factor(env, figure_name) if quick else 1.0))
+    """The step budget of a task (environment steps simulated per seed, all batches, the same
+    for every entry of a panel), an iteration cap it never reaches, evaluations spaced by
+    steps."""
+    steps = int(TASKS[env].budget * (quick_factor(env, figure_name) if quick else 1.0))
     return {
         "max_env_steps": steps,
         "iterations": 1_000_000,
@@ -112,7 +111,7 @@ def _parametrization_entries() -> list[Entry]:
 #: 0.1 under LOGO's δ schedule. Fewer evaluation episodes than the 1-D tasks': a Hopper
 #: episode may last 1000 steps.
 HOPPER_HTSPG = {"sigma": 0.1, "lr": 1e-6, "eval_episodes": 5, "final_eval_episodes": 20}
-HOPPER_DEMOS = {"bc_warm_start": True, "guidance": 0.1}
+HOPPER_DEMONSTRATIONS = {"bc_warm_start": True, "guidance": 0.1}
 
 
 def _hopper_entries() -> list[Entry]:
@@ -121,7 +120,7 @@ def _hopper_entries() -> list[Entry]:
             "hopper",
             "htspg",
             "cauchy",
-            {**HOPPER_HTSPG, **HOPPER_DEMOS, "tag": "bc-guided"},
+            {**HOPPER_HTSPG, **HOPPER_DEMONSTRATIONS, "tag": "bc-guided"},
             label="HT-SPG (Cauchy), BC warm start + guidance",
         ),
         Entry(
@@ -162,7 +161,7 @@ def _snapshot_entries() -> list[Entry]:
             "hopper",
             "htspg",
             family,
-            {**HOPPER_HTSPG, **HOPPER_DEMOS, "tag": "snapshot"},
+            {**HOPPER_HTSPG, **HOPPER_DEMONSTRATIONS, "tag": "snapshot"},
             label=f"HT-SPG ({family.capitalize()}), BC warm start + guidance",
         )
         for family in ("cauchy", "gaussian")
@@ -191,8 +190,8 @@ def snapshot_overrides(quick: bool) -> dict[str, Any]:
 
 def _base_figures() -> dict[str, Figure]:
     return {
-        "demo": Figure(
-            "demo",
+        "headline": Figure(
+            "headline",
             "HT-SPG (Cauchy) vs RPG (Gaussian) on 1D Mario and Pathological Mountain Car",
             (
                 Entry("mario", "htspg", "cauchy"),
@@ -236,11 +235,57 @@ def _base_figures() -> dict[str, Figure]:
     }
 
 
+#: the labels of the SB3 peers that ``--with-peers`` adds to a figure
+PEER_LABELS = {"sb3-ppo": "PPO (SB3, Gaussian)", "sb3-sac": "SAC (SB3, Gaussian)"}
+#: what a peer copies from its panel's first entry, so it runs under the same protocol
+SHARED_KEYS = (
+    "max_env_steps",
+    "iterations",
+    "eval_every_steps",
+    "eval_episodes",
+    "final_eval_episodes",
+)
+
+
+def with_peers(fig: Figure) -> Figure:
+    """``fig`` with SB3 PPO and SAC added to each of its panels of a sparse 1-D task.
+
+    A peer joins the panel of a task of the ``sparse-1d`` suite when the figure has an entry
+    of that task in the task's own panel with a step budget; it copies that entry's budget
+    and evaluation settings, so it gets the same environment steps per seed and the same
+    success measures.
+    """
+    if any(e.algo in PEERS for e in fig.entries):
+        return fig  # it has its peers already (``peers-heavy-tailed``)
+    peers: list[Entry] = []
+    for env in (name for name, task in TASKS.items() if task.suite == "sparse-1d"):
+        base = next(
+            (
+                e
+                for e in fig.entries
+                if e.env == env and not e.panel and e.overrides.get("max_env_steps")
+            ),
+            None,
+        )
+        if base is None:
+            continue
+        shared = {k: base.overrides[k] for k in SHARED_KEYS if k in base.overrides}
+        for algo in PEERS:
+            peers.append(Entry(env, algo, "gaussian", dict(shared), label=PEER_LABELS[algo]))
+    if not peers:
+        return fig
+    return replace(
+        fig,
+        entries=(*fig.entries, *peers),
+        description=fig.description + ", with SB3 PPO and SAC peers",
+    )
+
+
 #: what ``reproduce all`` runs: the 1-D figures (the Hopper ones are run by name)
 FIGURE_NAMES = ("parametrization", "sparse-1d")
-#: figures that take no tuned values of their own: the demo runs the defaults, and
+#: figures that take no tuned values of their own: the headline runs the defaults, and
 #: ``peers-heavy-tailed`` runs SB3's defaults beside HT-SPG with ``sparse-1d``'s tuned values
-UNTUNED_FIGURES = ("demo", "peers-heavy-tailed")
+UNTUNED_FIGURES = ("headline", "peers-heavy-tailed")
 
 
 def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
@@ -271,14 +316,14 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     entries = []
     for e in fig.entries:
         overrides = {**e.overrides, **budget_overrides(e.env, quick, name)}
-        if name == "demo":
-            overrides = dict(e.overrides)  # the demo runs the plain defaults
+        if name == "headline":
+            overrides = dict(e.overrides)  # the headline figure runs the plain defaults
         if name == "hopper-snapshots":
             overrides = {**e.overrides, **snapshot_overrides(quick)}
         overrides.update(chosen.get(entry_key(e), {}).get("chosen", {}))
         entries.append(replace(e, overrides=overrides))
     suffix = ""
-    if quick and name != "demo":
+    if quick and name != "headline":
         factor = quick_factor(fig.entries[0].env, name)
         share = {0.25: "a quarter", 0.1: "a tenth"}.get(factor, f"{factor:g}")
         suffix = f" (quick: {share} of the step budget)"

@@ -1,7 +1,7 @@
 """Executors: run a list of jobs in this process, in a process pool, or on a Ray cluster.
 
 All three share one interface, :meth:`Executor.run`, and one worker function,
-:func:`run_job`, which calls :func:`htspg.experiments.runner.train` and returns plain data.
+:func:`run_job`, which calls :func:`htspg.experiments.training.train` and returns plain data.
 Finished jobs are skipped up front; every job writes only its own run folders, and a seed's
 results depend only on its config and seed, so the run folders come out byte-identical
 (wall-clock columns excepted) whichever executor ran them. A job whose worker dies is run
@@ -74,7 +74,7 @@ def run_job(job: Job, progress: bool = False) -> dict[str, Any]:
     A user error (:class:`HtspgError`) or a bug fails the job, not the sweep: the error text
     (with the traceback for a bug) comes back for the report.
     """
-    from htspg.experiments.runner import train
+    from htspg.experiments.training import train
 
     started = time.perf_counter()
     try:

@@ -38,7 +38,7 @@ from typing import Any
 
 from htspg.errors import HtspgError
 from htspg.experiments.config import TrainConfig, make_config, parse_seeds
-from htspg.experiments.store import read_json, run_dir
+from htspg.experiments.runfolder import RunResult, finished_summary, run_dir
 
 GRID_KEYS = (
     "name",
@@ -95,51 +95,17 @@ class Job:
     def finished(self) -> bool:
         """Every seed has a ``summary.json`` for this budget, written by this configuration.
 
-        A folder written by another configuration does not count, so the runner gets to report
-        the mismatch instead of the executor silently reusing foreign results.
+        A folder written by another configuration does not count, so the trainer gets to
+        report the mismatch instead of the executor silently reusing foreign results.
         """
-        fingerprint = self.config.fingerprint()
-        for folder in self.seed_dirs():
-            summary, config = folder / "summary.json", folder / "config.json"
-            if not (summary.exists() and config.exists()):
-                return False
-            try:
-                written = read_json(config)
-                done = read_json(summary)
-            except HtspgError:
-                return False
-            if not isinstance(written, dict) or not isinstance(done, dict):
-                return False
-            if {k: written.get(k) for k in fingerprint} != fingerprint:
-                return False
-            if not self._budget_used(done):
-                return False
-        return True
-
-    def _budget_used(self, summary: dict[str, Any]) -> bool:
-        """The runner's own rule: the iterations, or the environment steps when capped."""
-        c = self.config
-        iterations, steps = summary.get("iterations"), summary.get("env_steps")
-        if not (isinstance(iterations, int) and isinstance(steps, int)):
-            return False
-        if iterations == c.iterations:
-            return True
-        return bool(c.max_env_steps) and iterations < c.iterations and steps >= c.max_env_steps
+        return all(finished_summary(self.config, d) is not None for d in self.seed_dirs())
 
     def load_result(self) -> dict[str, Any]:
         """The finished job's result in the shape of ``RunResult.to_json()``, read from disk."""
-        summaries = [read_json(folder / "summary.json") for folder in self.seed_dirs()]
-        c = self.config
-        return {
-            "env": c.env,
-            "algo": c.algo,
-            "policy": c.policy,
-            "env_steps": int(sum(s["env_steps"] for s in summaries)),
-            "wall_s": 0.0,
-            "out": str(self.out),
-            "seeds": summaries,
-            "config": c.to_json(),
-        }
+        summaries = [finished_summary(self.config, folder) for folder in self.seed_dirs()]
+        if any(s is None for s in summaries):
+            raise HtspgError(f"job {self.label} is not finished")
+        return RunResult(self.config, self.out, summaries, 0.0).to_json()  # type: ignore[arg-type]
 
 
 def split_jobs(config: TrainConfig, out: Path | str, seeds_per_job: int | None = None) -> list[Job]:

@@ -1,14 +1,16 @@
 """Stable-Baselines3 peers: PPO and SAC trained into htspg's run folders.
 
-``htspg reproduce sparse-1d --with-peers`` adds SB3 PPO and SAC (their default
-hyperparameters, CPU, one torch thread) to the panels of the sparse 1-D tasks, so a reader
-sees HT-SPG next to what they would otherwise pick, and ``htspg reproduce peers-heavy-tailed``
-gives PPO heavy-tailed policies. A peer is an ordinary
+The trainer of the Stable-Baselines3 peers (:data:`htspg.experiments.learners.PEERS`; their
+default hyperparameters, CPU, one torch thread). ``htspg reproduce sparse-1d --with-peers``
+adds SB3 PPO and SAC to the panels of the sparse 1-D tasks, so a reader sees HT-SPG next to
+what they would otherwise pick, and ``htspg reproduce peers-heavy-tailed`` gives PPO
+heavy-tailed policies. A peer is an ordinary
 :class:`~htspg.experiments.config.TrainConfig` with ``algo`` ``sb3-ppo`` or ``sb3-sac``:
 ``sb3-ppo`` with policy ``gaussian`` is SB3's own ``MlpPolicy`` (diagonal Gaussian), with any
 other family :class:`htspg.sb3.HeavyTailedPolicy` (same networks, same initial scale
-``log_std_init = 0``); ``sb3-sac`` is SB3's tanh-squashed Gaussian only. ``runner.train`` hands
-such configs to :func:`train_peer`, so every executor runs them like any other job.
+``log_std_init = 0``); ``sb3-sac`` is SB3's tanh-squashed Gaussian only.
+:func:`htspg.experiments.training.train` hands such configs to :func:`train_peer`, so every
+executor runs them like any other job.
 
 PPO steps :data:`PPO_ENVS` copies of the task's Gymnasium environment
 (``htspg.envs.ENV_IDS``) for ``2048 / PPO_ENVS`` steps each, so that a rollout holds SB3's
@@ -35,48 +37,41 @@ resume from a checkpoint).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 import torch
 
-from htspg import __version__
-from htspg.algorithms import PEER_ALGORITHMS
 from htspg.envs import ENV_IDS, make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
 from htspg.experiments.config import TrainConfig
 from htspg.experiments.evaluation import Evaluation
-from htspg.experiments.figures import Entry, Figure
-from htspg.experiments.runner import (
-    STREAMS,
+from htspg.experiments.learners import PEERS
+from htspg.experiments.runfolder import (
     RunResult,
-    _check_writable,
-    _eval_columns,
-    _progress_bar,
+    check_writable,
+    eval_columns,
+    final_summary,
+    finished_summary,
+    progress_bar,
+    progress_columns,
+    run_dir,
+    write_config,
+    written_by,
 )
-from htspg.experiments.runner import progress_columns as runner_progress_columns
-from htspg.experiments.store import read_json, run_dir, write_json, write_progress
+from htspg.experiments.store import write_json, write_progress
 
 #: the SB3 class behind each peer name
 SB3_CLASSES = {"sb3-ppo": "PPO", "sb3-sac": "SAC"}
-PEER_LABELS = {"sb3-ppo": "PPO (SB3, Gaussian)", "sb3-sac": "SAC (SB3, Gaussian)"}
 #: environment copies PPO steps together (SB3's 2048-step rollout split over them)
 PPO_ENVS = 8
 #: SB3's default rollout length of PPO (``n_steps`` with one environment)
 PPO_ROLLOUT = 2048
-#: the tasks whose panels get peers
-PEER_ENVS = ("mario", "pmc", "pendulum")
-#: what a peer copies from its panel's first entry, so it runs under the same protocol
-SHARED_KEYS = (
-    "max_env_steps",
-    "iterations",
-    "eval_every_steps",
-    "eval_episodes",
-    "final_eval_episodes",
-)
+#: the streams of a seed, as the native runner draws them (the peers use eval and final)
+STREAMS = ("init", "train", "eval", "final")
 
 
 def require_sb3() -> Any:
@@ -86,42 +81,9 @@ def require_sb3() -> Any:
     except ImportError as exc:
         raise HtspgError(
             "the SB3 peers (sb3-ppo, sb3-sac, --with-peers) need Stable-Baselines3: "
-            "install htspg[peers] (pip install 'htspg[peers]')"
+            "install htspg[sb3] (pip install 'htspg[sb3]')"
         ) from exc
     return stable_baselines3
-
-
-def with_peers(fig: Figure) -> Figure:
-    """``fig`` with SB3 PPO and SAC added to each of its panels of a sparse 1-D task.
-
-    A peer joins the panel of a task when the figure has an entry of that task in the task's
-    own panel with a step budget; it copies that entry's budget and evaluation settings, so
-    it gets the same environment steps per seed and the same success measures.
-    """
-    if any(e.algo in PEER_ALGORITHMS for e in fig.entries):
-        return fig  # it has its peers already (``peers-heavy-tailed``)
-    peers: list[Entry] = []
-    for env in PEER_ENVS:
-        base = next(
-            (
-                e
-                for e in fig.entries
-                if e.env == env and not e.panel and e.overrides.get("max_env_steps")
-            ),
-            None,
-        )
-        if base is None:
-            continue
-        shared = {k: base.overrides[k] for k in SHARED_KEYS if k in base.overrides}
-        for algo in PEER_ALGORITHMS:
-            peers.append(Entry(env, algo, "gaussian", dict(shared), label=PEER_LABELS[algo]))
-    if not peers:
-        return fig
-    return replace(
-        fig,
-        entries=(*fig.entries, *peers),
-        description=fig.description + ", with SB3 PPO and SAC peers",
-    )
 
 
 def evaluate_model(
@@ -169,21 +131,6 @@ def evaluate_model(
     )
 
 
-#: runner columns a peer has no value for: SB3 reports no per-iteration success, event rates or
-#: gradient norms, and peers' progress files keep no evaluation episode length
-_NOT_FOR_PEERS = ("success_rate", "eval_episode_length", "estimate_norm", "grad_norm", "theta_norm")
-
-
-def progress_columns(task: BatchedTask) -> list[str]:
-    """The columns of a peer's ``progress.csv``: the runner's, less what SB3 does not report."""
-    training_rates = {f"{e}_rate" for e in task.event_reduce if e != task.success_event}
-    return [
-        c
-        for c in runner_progress_columns(task)
-        if c not in _NOT_FOR_PEERS and c not in training_rates
-    ]
-
-
 @dataclass
 class _Recorder:
     """SB3's per-step callback: evaluates on schedule, writes progress, stops at the budget."""
@@ -213,12 +160,12 @@ class _Recorder:
             "env_steps": steps,
             "trajectories": self.trajectories,
             "mean_return": float(np.mean(self.episode_returns)) if self.episode_returns else None,
-            **_eval_columns(self.task, ev, 0),
+            **eval_columns(self.task, ev, 0),
             "wall_s": time.perf_counter() - self.started,
         }
         self.rows.append(row)
         self.episode_returns = []
-        write_progress(self.folder / "progress.csv", self.rows, progress_columns(self.task))
+        write_progress(self.folder / "progress.csv", self.rows, progress_columns(self.task, "sb3"))
         self.bar.update(steps - self.reported)
         self.reported = steps
         self.bar.set_postfix(eval_success=f"{ev.success_rate[0]:.2f}", refresh=False)
@@ -249,13 +196,13 @@ def train_peer(
     Seeds run one after another; a finished seed is reused, an unfinished one restarts.
     """
     config.validate()
-    if config.algo not in PEER_ALGORITHMS:
-        raise HtspgError(f"train_peer trains {', '.join(PEER_ALGORITHMS)}, not {config.algo!r}")
+    if config.algo not in PEERS:
+        raise HtspgError(f"train_peer trains {', '.join(PEERS)}, not {config.algo!r}")
     sb3 = require_sb3()
     started = time.perf_counter()
     torch.set_num_threads(1)
     out = Path(out)
-    _check_writable(out)
+    check_writable(out)
     task = make_task(config.env)
     folders = {
         seed: run_dir(out, task.name, config.algo, config.policy, seed, config.tag)
@@ -268,7 +215,7 @@ def train_peer(
             summaries[seed] = done
     pending = [s for s in config.seeds if s not in summaries]
     desc = f"{task.name} {config.algo}-{config.policy}"
-    bar = _progress_bar(config.max_env_steps * len(pending), desc, "steps", progress, stream)
+    bar = progress_bar(config.max_env_steps * len(pending), desc, "steps", progress, stream)
     try:
         for seed in pending:
             summaries[seed] = _train_seed(sb3, config, task, folders[seed], seed, bar)
@@ -284,21 +231,12 @@ def _finished_summary(config: TrainConfig, folder: Path) -> dict[str, Any] | Non
 
     A folder written by another configuration is an error, as for the runner.
     """
-    config_path, summary_path = folder / "config.json", folder / "summary.json"
-    if not config_path.exists():
-        return None
-    written = read_json(config_path)
-    fingerprint = config.fingerprint()
-    diff = sorted(k for k in fingerprint if written.get(k) != fingerprint[k])
-    if diff:
+    if (folder / "config.json").exists() and not written_by(config, folder):
         raise HtspgError(
-            f"run folder {folder} was written by a different configuration (differs in: "
-            f"{', '.join(diff)}); run with --restart to start over, or use another --out"
+            f"run folder {folder} was written by a different configuration; run with "
+            "--restart to start over, or use another --out"
         )
-    if not summary_path.exists():
-        return None
-    summary = read_json(summary_path)
-    return summary if summary.get("env_steps", 0) >= config.max_env_steps else None
+    return finished_summary(config, folder)
 
 
 def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> tuple[Any, Any]:
@@ -324,7 +262,7 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
         policy = HeavyTailedPolicy
         kwargs["policy_kwargs"] = {
             "family": config.policy,
-            "family_kwargs": config.family_params(),
+            "family_kwargs": dict(config.family_params),
         }
     model = sb3.PPO(
         policy, env, n_steps=PPO_ROLLOUT // PPO_ENVS, seed=seed, device="cpu", verbose=0, **kwargs
@@ -349,22 +287,17 @@ def _train_seed(
     final_rng = np.random.Generator(np.random.PCG64(streams["final"]))
     final = evaluate_model(model, task, final_rng, config.final_eval_episodes)
     model.save(folder / "model.zip")
-    summary = {
-        "seed": seed,
-        "final_success_rate": float(final.success_rate[0]),
-        "final_mean_return": float(final.mean_return[0]),
-        **{
-            f"final_{name}_rate": float(v[0])
-            for name, v in final.events.items()
-            if name != task.success_event
-        },
-        "final_episode_length": float(final.episode_length[0]),
-        "final_eval_episodes": config.final_eval_episodes,
-        "iterations": recorder.iteration(),
-        "env_steps": int(model.num_timesteps),
-        "trajectories": recorder.trajectories,
-        "wall_s": time.perf_counter() - started,
-    }
+    summary = final_summary(
+        task,
+        final,
+        0,
+        config.final_eval_episodes,
+        seed=seed,
+        iterations=recorder.iteration(),
+        env_steps=int(model.num_timesteps),
+        trajectories=recorder.trajectories,
+        wall_s=time.perf_counter() - started,
+    )
     write_json(folder / "summary.json", summary)
     return summary
 
@@ -373,19 +306,8 @@ def _write_config(
     folder: Path, config: TrainConfig, task: BatchedTask, model: Any, seed: int, version: str
 ) -> None:
     """``config.json`` as the runner writes it, and SB3's own hyperparameters in ``sb3.json``."""
-    d = config.to_json()
-    d.pop("seeds")
     num_params = sum(p.numel() for p in model.policy.parameters())
-    write_json(
-        folder / "config.json",
-        {
-            "seed": seed,
-            **d,
-            "task": {"id": task.env_id, **task.config()},
-            "num_params": int(num_params),
-            "htspg_version": __version__,
-        },
-    )
+    write_config(folder, config, seed, task, int(num_params))
     hyper = {
         key: value if isinstance(value, int | float | str | bool) or value is None else repr(value)
         for key, value in sorted(vars(model).items())
@@ -424,14 +346,10 @@ def _write_config(
 
 
 __all__ = [
-    "PEER_ENVS",
-    "PEER_LABELS",
-    "SB3_CLASSES",
     "PPO_ENVS",
+    "SB3_CLASSES",
     "evaluate_model",
     "make_model",
-    "progress_columns",
     "require_sb3",
     "train_peer",
-    "with_peers",
 ]

@@ -10,10 +10,7 @@ resumed as separate groups.
 from __future__ import annotations
 
 import copy
-import sys
-import tempfile
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -21,26 +18,34 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 
-from htspg import __version__
-from htspg.algorithms import PEER_ALGORITHMS, Algorithm, Sampler, make_algorithm
-from htspg.algorithms.storm_pg import default_horizon
-from htspg.distributions import make_family
+from htspg.algorithms import Algorithm, Sampler
+from htspg.demos import DEFAULT_PATH, Demonstrations
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
-from htspg.experiments.config import TrainConfig
-from htspg.experiments.evaluation import Evaluation, evaluate
+from htspg.experiments.config import TrainConfig, make_policy
+from htspg.experiments.evaluation import evaluate
+from htspg.experiments.runfolder import (
+    RunResult,
+    budget_used,
+    check_writable,
+    eval_columns,
+    final_summary,
+    progress_bar,
+    progress_columns,
+    run_dir,
+    write_config,
+)
 from htspg.experiments.store import (
     CHECKPOINT_NAME,
     load_checkpoint,
     read_json,
-    run_dir,
     save_checkpoint,
     write_json,
     write_progress,
 )
-from htspg.imitation import behaviour_clone, load_demonstrations
-from htspg.policies import Policy, make_location
+from htspg.imitation import behaviour_clone
+from htspg.policies import Policy
 
 CHECKPOINT_SECONDS = 30.0
 STREAMS = ("init", "train", "eval", "final")
@@ -48,57 +53,37 @@ STREAMS = ("init", "train", "eval", "final")
 
 @dataclass
 class Components:
-    """The objects a config builds: task, policy and algorithm."""
+    """The objects a config builds: task, policy, algorithm and, if it learns from them, the
+    demonstrations."""
 
     task: BatchedTask
     policy: Policy
     algorithm: Algorithm
+    demonstrations: Demonstrations | None = None
 
 
 def build(config: TrainConfig) -> Components:
-    """Build the task, policy and algorithm a config describes."""
+    """Build the task, policy and algorithm a config describes (and load its demonstrations
+    when the algorithm or the warm start needs them)."""
     task = make_task(config.env)
-    family = make_family(config.policy, **config.family_params())
-    location = make_location(config.location, task.obs_dim, task.act_dim, config.hidden)
-    policy = Policy(family, location, config.sigma, config.learn_sigma)
-    algorithm = make_algorithm(
-        config.algo,
-        lr=config.lr,
-        beta=config.beta,
-        independent_batches=config.independent_batches,
-        alpha=config.alpha,
-        initial_batch_size=config.initial_batch_size or 4 * config.batch_size,
-        horizon=config.horizon or default_horizon(config.gamma),
-        weight_clip=config.weight_clip or None,
-        gamma=config.gamma,
-        max_kl=config.max_kl,
-        min_batch_steps=config.min_batch_steps,
-        delta0=config.delta0,
-        demos=config.demos,
-        guidance=config.guidance,
-    )
-    return Components(task, policy, algorithm)
+    algorithm = config.learner()
+    demos = None
+    if config.bc_warm_start or algorithm.needs_demonstrations():
+        demos = load_demonstrations(config.demonstrations, task)
+    return Components(task, make_policy(config, task), algorithm, demos)
 
 
-def progress_columns(task: BatchedTask) -> list[str]:
-    """The columns of ``progress.csv`` for a task."""
-    others = [f"{e}_rate" for e in task.event_reduce if e != task.success_event]
-    return [
-        "iteration",
-        "env_steps",
-        "trajectories",
-        "mean_return",
-        "success_rate",
-        *others,
-        "eval_mean_return",
-        "eval_success_rate",
-        *[f"eval_{c}" for c in others],
-        "eval_episode_length",
-        "estimate_norm",
-        "grad_norm",
-        "theta_norm",
-        "wall_s",
-    ]
+def load_demonstrations(path: str, task: BatchedTask) -> Demonstrations:
+    """The demonstrations at ``path`` (empty: the packaged ones), checked against the task."""
+    source = path or DEFAULT_PATH
+    demos = Demonstrations.load(source)
+    if demos.obs.shape[1] != task.obs_dim or demos.action.shape[1] != task.act_dim:
+        raise HtspgError(
+            f"demonstrations {source} have observations of {demos.obs.shape[1]} and actions of "
+            f"{demos.action.shape[1]} entries; task {task.name} has {task.obs_dim} and "
+            f"{task.act_dim}; give --demonstrations of this task"
+        )
+    return demos
 
 
 def _generator(
@@ -134,27 +119,9 @@ class SeedRun:
         streams = np.random.SeedSequence(seed).spawn(len(STREAMS))
         ckpt = folder / CHECKPOINT_NAME
         if restart or not ckpt.exists():
-            rngs = {name: _generator(None, s) for name, s in zip(STREAMS, streams, strict=True)}
-            theta0 = comp.policy.initial_params(rngs["init"])
-            if config.bc_warm_start:
-                theta0 = behaviour_clone(
-                    comp.policy, theta0, load_demonstrations(config.demos), config.bc_steps
-                )
-            state = {k: v[0] for k, v in comp.algorithm.initial_state(theta0[None]).items()}
-            return cls(seed, folder, rngs, state)
+            return cls._start(config, comp, seed, folder, streams)
         arrays, meta = load_checkpoint(ckpt)
-        if meta.get("fingerprint") != config.fingerprint():
-            old, new = meta.get("fingerprint") or {}, config.fingerprint()
-            diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-            raise HtspgError(
-                f"checkpoint {ckpt} was written by a different configuration (differs in: "
-                f"{', '.join(diff)}); run with --restart to start over, or use another --out"
-            )
-        if meta["iteration"] > config.iterations:
-            raise HtspgError(
-                f"checkpoint {ckpt} is at iteration {meta['iteration']}, beyond --iterations "
-                f"{config.iterations}; raise --iterations or use --restart"
-            )
+        _check_resumable(config, ckpt, meta)
         rngs = {
             name: _generator(meta["rng"][name], s) for name, s in zip(STREAMS, streams, strict=True)
         }
@@ -170,9 +137,27 @@ class SeedRun:
             rows=meta["rows"],
         )
         summary = folder / "summary.json"
-        if _finished(config, run) and summary.exists():
+        if budget_used(config, run.iteration, run.env_steps) and summary.exists():
             run.summary = read_json(summary)
         return run
+
+    @classmethod
+    def _start(
+        cls,
+        config: TrainConfig,
+        comp: Components,
+        seed: int,
+        folder: Path,
+        streams: list[np.random.SeedSequence],
+    ) -> SeedRun:
+        """A seed at iteration 0: θ0 from its init stream (behaviour-cloned if asked)."""
+        rngs = {name: _generator(None, s) for name, s in zip(STREAMS, streams, strict=True)}
+        theta0 = comp.policy.initial_params(rngs["init"])
+        if config.bc_warm_start:
+            assert comp.demonstrations is not None
+            theta0 = behaviour_clone(comp.policy, theta0, comp.demonstrations, config.bc_steps)
+        state = {k: v[0] for k, v in comp.algorithm.initial_state(theta0[None]).items()}
+        return cls(seed, folder, rngs, state)
 
     def save(self, config: TrainConfig, columns: list[str]) -> None:
         """Checkpoint, then the progress table (both atomic)."""
@@ -189,31 +174,60 @@ class SeedRun:
         save_checkpoint(self.folder / CHECKPOINT_NAME, arrays, meta)
         write_progress(self.folder / "progress.csv", self.rows, columns)
 
-
-@dataclass(frozen=True)
-class RunResult:
-    """The outcome of ``train``: the config, each seed's summary, totals."""
-
-    config: TrainConfig
-    out: Path
-    summaries: list[dict[str, Any]]
-    wall_s: float
-
-    def to_json(self) -> dict[str, Any]:
-        """The object ``htspg train --json`` prints."""
-        return {
-            "env": self.config.env,
-            "algo": self.config.algo,
-            "policy": self.config.policy,
-            "env_steps": int(sum(s["env_steps"] for s in self.summaries)),
+    def record(
+        self,
+        k: int,
+        stats: Any,
+        i: int,
+        state: dict[str, np.ndarray],
+        task: BatchedTask,
+        wall_s: float,
+    ) -> None:
+        """Count seed ``i``'s share of iteration ``k`` and append its progress row."""
+        batch = stats.batch
+        self.iteration = k
+        self.env_steps += int(stats.env_steps[i])
+        self.trajectories += int(stats.trajectories[i])
+        self.wall_s = wall_s
+        events = {name: batch.per_seed(v) for name, v in batch.events.items()}
+        row: dict[str, Any] = {
+            "iteration": k,
+            "env_steps": self.env_steps,
+            "trajectories": self.trajectories,
+            "mean_return": float(batch.per_seed(batch.episode_return)[i]),
+            "success_rate": float(events[task.success_event][i]),
+            "estimate_norm": float(stats.estimate_norm[i]),
+            "grad_norm": float(stats.direction_norm[i]),
+            "theta_norm": float(np.linalg.norm(state["theta"][i])),
             "wall_s": self.wall_s,
-            "out": str(self.out),
-            "seeds": self.summaries,
-            "config": self.config.to_json(),
         }
+        for name, values in events.items():
+            if name != task.success_event:
+                row[f"{name}_rate"] = float(values[i])
+        self.rows.append(row)
+        self.state = {key: value[i] for key, value in state.items()}
 
 
-ProgressFactory = Callable[[int, str], Any]
+def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> None:
+    """A checkpoint resumes only the configuration that wrote it, within the iterations."""
+    old, new = meta.get("fingerprint") or {}, config.fingerprint()
+    if "algo_params" not in old:
+        raise HtspgError(
+            f"checkpoint {ckpt} was written by htspg 0.1, whose configs were flat; it cannot "
+            "be resumed: run with --restart to start over, or use another --out (its finished "
+            "runs can still be evaluated and plotted)"
+        )
+    if old != new:
+        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        raise HtspgError(
+            f"checkpoint {ckpt} was written by a different configuration (differs in: "
+            f"{', '.join(diff)}); run with --restart to start over, or use another --out"
+        )
+    if meta["iteration"] > config.iterations:
+        raise HtspgError(
+            f"checkpoint {ckpt} is at iteration {meta['iteration']}, beyond --iterations "
+            f"{config.iterations}; raise --iterations or use --restart"
+        )
 
 
 def train(
@@ -224,24 +238,17 @@ def train(
     progress: bool = True,
     stream: TextIO | None = None,
 ) -> RunResult:
-    """Train every seed of ``config``; write, resume or reuse their run folders under ``out``.
-
-    The Stable-Baselines3 peers (``sb3-ppo``, ``sb3-sac``) are trained by
-    :func:`htspg.experiments.peers.train_peer` into the same run-folder layout.
-    """
+    """Train every seed of ``config`` (an htspg algorithm); write, resume or reuse their run
+    folders under ``out``."""
     config.validate()
-    if config.algo in PEER_ALGORITHMS:
-        from htspg.experiments.peers import train_peer
-
-        return train_peer(config, out, restart=restart, progress=progress, stream=stream)
     started = time.perf_counter()
     torch.set_num_threads(1)
     out = Path(out)
-    _check_writable(out)
+    check_writable(out)
     comp = build(config)
     runs = [SeedRun.open(config, comp, out, seed, restart) for seed in config.seeds]
     for run in runs:
-        _write_config(run, config, comp)
+        write_config(run.folder, config, run.seed, comp.task, comp.policy.num_params)
     pending = [r for r in runs if r.summary is None]
     groups: dict[int, list[SeedRun]] = {}
     for run in pending:
@@ -251,10 +258,10 @@ def train(
     else:
         total = sum(config.iterations - it for it in groups)  # one update per group iteration
     desc = f"{comp.task.name} {config.algo}-{config.policy}"
-    bar = _progress_bar(total, desc, "steps" if config.max_env_steps else "it", progress, stream)
+    bar = progress_bar(total, desc, "steps" if config.max_env_steps else "it", progress, stream)
     try:
         for _, group in sorted(groups.items()):
-            _run_group(config, comp, group, bar)
+            GroupRun(config, comp, group, bar).run()
     finally:
         bar.close()
     summaries = [r.summary for r in runs]
@@ -262,181 +269,130 @@ def train(
     return RunResult(config, out, summaries, time.perf_counter() - started)  # type: ignore[arg-type]
 
 
-def _check_writable(out: Path) -> None:
-    """Create ``out`` if needed and check that a file can be written in it.
-
-    The probe file has a unique name, so that jobs running in parallel into the same folder
-    do not delete each other's probe.
-    """
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".htspg-write-test-"):
-            pass
-    except OSError as exc:
-        raise HtspgError(
-            f"output folder {out} is not writable ({exc.strerror}); choose another --out"
-        ) from exc
-
-
-def _write_config(run: SeedRun, config: TrainConfig, comp: Components) -> None:
-    d = config.to_json()
-    d.pop("seeds")
-    write_json(
-        run.folder / "config.json",
-        {
-            "seed": run.seed,
-            **d,
-            "task": {"id": comp.task.env_id, **comp.task.config()},
-            "num_params": comp.policy.num_params,
-            "htspg_version": __version__,
-        },
-    )
-
-
-def _progress_bar(total: int, desc: str, unit: str, enabled: bool, stream: TextIO | None) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total,
-        desc=desc,
-        unit=unit,
-        unit_scale=unit == "steps",
-        file=stream or sys.stderr,
-        disable=not enabled,
-        dynamic_ncols=True,
-        leave=False,
-    )
-
-
-def _eval_columns(task: BatchedTask, ev: Evaluation, i: int) -> dict[str, float]:
-    row = {
-        "eval_mean_return": float(ev.mean_return[i]),
-        "eval_success_rate": float(ev.success_rate[i]),
-        "eval_episode_length": float(ev.episode_length[i]),
-    }
-    for name, values in ev.events.items():
-        if name != task.success_event:
-            row[f"eval_{name}_rate"] = float(values[i])
-    return row
-
-
-def _finished(config: TrainConfig, run: SeedRun) -> bool:
-    """Whether a seed has used its budget: the iterations, or the environment steps if set."""
-    if run.iteration >= config.iterations:
-        return True
-    return bool(config.max_env_steps) and run.env_steps >= config.max_env_steps
-
-
-def _run_group(config: TrainConfig, comp: Components, group: list[SeedRun], bar: Any) -> None:
-    """Step a group of seeds that stand at the same iteration until each has used its budget.
+class GroupRun:
+    """A group of seeds that stand at the same iteration, stepped together until each has
+    used its budget.
 
     A seed that reaches its budget is evaluated, written and dropped from the group; the
     others go on. Every random draw comes from a seed's own streams, so which seeds share a
     group never changes a seed's results.
     """
-    task, policy, algorithm = comp.task, comp.policy, comp.algorithm
-    columns = progress_columns(task)
-    state = {k: np.stack([r.state[k] for r in group]) for k in group[0].state}
-    members = list(group)
-    sampler = Sampler(
-        task, policy, [r.rngs["train"] for r in members], config.batch_size, config.gamma
-    )
-    wall0 = {r.seed: r.wall_s for r in members}
-    t0 = last_save = time.perf_counter()
-    if members[0].iteration == 0:
-        ev = evaluate(
-            task, policy, state["theta"], [r.rngs["eval"] for r in members], config.eval_episodes
+
+    def __init__(self, config: TrainConfig, comp: Components, group: list[SeedRun], bar: Any):
+        self.config, self.comp, self.bar = config, comp, bar
+        self.columns = progress_columns(comp.task)
+        self.members = list(group)
+        self.state = {k: np.stack([r.state[k] for r in group]) for k in group[0].state}
+        self.sampler = Sampler(
+            comp.task,
+            comp.policy,
+            [r.rngs["train"] for r in group],
+            config.batch_size,
+            config.gamma,
+            comp.demonstrations,
         )
-        for i, run in enumerate(members):
+        self.wall0 = {r.seed: r.wall_s for r in group}
+        self.t0 = self.last_save = time.perf_counter()
+
+    def run(self) -> None:
+        """Iterate until every member is finished."""
+        if self.members[0].iteration == 0:
+            self._evaluate_start()
+        k = self.members[0].iteration
+        while self.members:
+            k += 1
+            self.state, stats = self.comp.algorithm.iterate(self.state, self.sampler)
+            elapsed = time.perf_counter() - self.t0
+            for i, run in enumerate(self.members):
+                run.record(k, stats, i, self.state, self.comp.task, self.wall0[run.seed] + elapsed)
+            done = np.array(
+                [budget_used(self.config, r.iteration, r.env_steps) for r in self.members]
+            )
+            self._evaluate_due(k, stats, done)
+            self._advance_bar(stats)
+            if done.any():
+                self._finish(done)
+            self._checkpoint_if_due(k)
+
+    def _evaluate_start(self) -> None:
+        """Iteration 0's row: the initial policy's evaluation."""
+        task, theta = self.comp.task, self.state["theta"]
+        rngs = [r.rngs["eval"] for r in self.members]
+        ev = evaluate(task, self.comp.policy, theta, rngs, self.config.eval_episodes)
+        for i, run in enumerate(self.members):
             run.rows = [
                 {
                     "iteration": 0,
                     "env_steps": 0,
                     "trajectories": 0,
-                    **_eval_columns(task, ev, i),
-                    "theta_norm": float(np.linalg.norm(state["theta"][i])),
+                    **eval_columns(task, ev, i),
+                    "theta_norm": float(np.linalg.norm(theta[i])),
                     "wall_s": run.wall_s,
                 }
             ]
-    k = members[0].iteration
-    while members:
-        k += 1
-        state, stats = algorithm.iterate(state, sampler)
-        elapsed = time.perf_counter() - t0
-        batch = stats.batch
-        train_events = {name: batch.per_seed(v) for name, v in batch.events.items()}
-        mean_return = batch.per_seed(batch.episode_return)
-        for i, run in enumerate(members):
-            run.iteration = k
-            run.env_steps += int(stats.env_steps[i])
-            run.trajectories += int(stats.trajectories[i])
-            run.wall_s = wall0[run.seed] + elapsed
-            row: dict[str, Any] = {
-                "iteration": k,
-                "env_steps": run.env_steps,
-                "trajectories": run.trajectories,
-                "mean_return": float(mean_return[i]),
-                "success_rate": float(train_events[task.success_event][i]),
-                "estimate_norm": float(stats.estimate_norm[i]),
-                "grad_norm": float(stats.direction_norm[i]),
-                "theta_norm": float(np.linalg.norm(state["theta"][i])),
-                "wall_s": run.wall_s,
-            }
-            for name, values in train_events.items():
-                if name != task.success_event:
-                    row[f"{name}_rate"] = float(values[i])
-            run.rows.append(row)
-            run.state = {key: value[i] for key, value in state.items()}
-        done = np.array([_finished(config, r) for r in members])
+
+    def _evaluate_due(self, k: int, stats: Any, done: np.ndarray) -> None:
+        """Evaluate the members that finished or whose evaluation is due at iteration ``k``."""
+        config, members = self.config, self.members
         if config.eval_every_steps:
+            every = config.eval_every_steps
             before = [r.env_steps - int(n) for r, n in zip(members, stats.env_steps, strict=True)]
-            due_eval = np.array(
-                [
-                    r.env_steps // config.eval_every_steps > b // config.eval_every_steps
-                    for r, b in zip(members, before, strict=True)
-                ]
+            due = np.array(
+                [r.env_steps // every > b // every for r, b in zip(members, before, strict=True)]
             )
         else:
-            due_eval = np.full(len(members), k % config.eval_every == 0)
-        evaluated = np.flatnonzero(done | due_eval)
-        if evaluated.size:
-            ev = evaluate(
-                task,
-                policy,
-                state["theta"][evaluated],
-                [members[i].rngs["eval"] for i in evaluated],
-                config.eval_episodes,
-            )
-            for j, i in enumerate(evaluated):
-                members[i].rows[-1].update(_eval_columns(task, ev, j))
-            bar.set_postfix(eval_success=f"{ev.success_rate.mean():.2f}", refresh=False)
-        if config.max_env_steps:
-            bar.update(
-                sum(
-                    min(int(n), max(0, config.max_env_steps - (r.env_steps - int(n))))
-                    for r, n in zip(members, stats.env_steps, strict=True)
-                )
-            )
-        else:
-            bar.update(1)
-        if done.any():
-            _finalize(config, comp, [r for r, d in zip(members, done, strict=True) if d], columns)
-            keep = np.flatnonzero(~done)
-            members = [members[i] for i in keep]
-            state = {key: value[keep] for key, value in state.items()}
-            sampler.rngs = [r.rngs["train"] for r in members]
-        due = (
-            k % config.checkpoint_every == 0
-            if config.checkpoint_every
-            else time.perf_counter() - last_save >= CHECKPOINT_SECONDS
+            due = np.full(len(members), k % config.eval_every == 0)
+        evaluated = np.flatnonzero(done | due)
+        if not evaluated.size:
+            return
+        ev = evaluate(
+            self.comp.task,
+            self.comp.policy,
+            self.state["theta"][evaluated],
+            [members[i].rngs["eval"] for i in evaluated],
+            config.eval_episodes,
         )
-        if due and members:
-            for run in members:
-                run.save(config, columns)
-            last_save = time.perf_counter()
+        for j, i in enumerate(evaluated):
+            members[i].rows[-1].update(eval_columns(self.comp.task, ev, j))
+        self.bar.set_postfix(eval_success=f"{ev.success_rate.mean():.2f}", refresh=False)
+
+    def _advance_bar(self, stats: Any) -> None:
+        budget = self.config.max_env_steps
+        if not budget:
+            self.bar.update(1)
+            return
+        self.bar.update(
+            sum(
+                min(int(n), max(0, budget - (r.env_steps - int(n))))
+                for r, n in zip(self.members, stats.env_steps, strict=True)
+            )
+        )
+
+    def _finish(self, done: np.ndarray) -> None:
+        """Finalize the members that are done and drop them from the group."""
+        finalize(
+            self.config,
+            self.comp,
+            [r for r, d in zip(self.members, done, strict=True) if d],
+            self.columns,
+        )
+        keep = np.flatnonzero(~done)
+        self.members = [self.members[i] for i in keep]
+        self.state = {key: value[keep] for key, value in self.state.items()}
+        self.sampler.rngs = [r.rngs["train"] for r in self.members]
+
+    def _checkpoint_if_due(self, k: int) -> None:
+        every = self.config.checkpoint_every
+        due = (
+            k % every == 0 if every else time.perf_counter() - self.last_save >= CHECKPOINT_SECONDS
+        )
+        if due and self.members:
+            for run in self.members:
+                run.save(self.config, self.columns)
+            self.last_save = time.perf_counter()
 
 
-def _finalize(
+def finalize(
     config: TrainConfig, comp: Components, runs: list[SeedRun], columns: list[str]
 ) -> None:
     """Evaluate the final policies of ``runs`` on fresh episodes; write their summaries."""
@@ -447,22 +403,20 @@ def _finalize(
     final_rngs = [copy.deepcopy(r.rngs["final"]) for r in runs]
     final = evaluate(task, comp.policy, theta, final_rngs, config.final_eval_episodes)
     for i, run in enumerate(runs):
-        run.summary = {
-            "seed": run.seed,
-            "final_success_rate": float(final.success_rate[i]),
-            "final_mean_return": float(final.mean_return[i]),
-            **{
-                f"final_{name}_rate": float(v[i])
-                for name, v in final.events.items()
-                if name != task.success_event
-            },
-            "final_episode_length": float(final.episode_length[i]),
-            "final_eval_episodes": config.final_eval_episodes,
-            "iterations": run.iteration,
-            "env_steps": run.env_steps,
-            "trajectories": run.trajectories,
-            "wall_s": run.wall_s,
-            "theta": run.state["theta"].tolist(),
-        }
+        run.summary = final_summary(
+            task,
+            final,
+            i,
+            config.final_eval_episodes,
+            seed=run.seed,
+            iterations=run.iteration,
+            env_steps=run.env_steps,
+            trajectories=run.trajectories,
+            wall_s=run.wall_s,
+            theta=run.state["theta"].tolist(),
+        )
         run.save(config, columns)
         write_json(run.folder / "summary.json", run.summary)
+
+
+__all__ = ["Components", "GroupRun", "SeedRun", "build", "finalize", "load_demonstrations", "train"]

@@ -1,0 +1,81 @@
+"""Every learner a run can name, with the class of its hyperparameters and its trainer.
+
+htspg's own algorithms (:data:`htspg.algorithms.ALGORITHMS`) are trained by the native runner;
+the Stable-Baselines3 peers (``sb3-ppo``, ``sb3-sac``, with SB3's default hyperparameters) by
+:mod:`htspg.experiments.peers`. The trainers themselves are looked up by name in
+:mod:`htspg.experiments.training`, so nothing here imports them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+from htspg.algorithms import ALGORITHMS
+from htspg.errors import HtspgError, choice_error
+
+if TYPE_CHECKING:
+    from htspg.experiments.config import TrainConfig
+
+
+@dataclass
+class SB3PPO:
+    """Stable-Baselines3's PPO with its default hyperparameters: SB3's ``MlpPolicy`` for the
+    Gaussian, :class:`htspg.sb3.HeavyTailedPolicy` for every other family, 2048-step rollouts
+    spread over 8 environment copies."""
+
+    name: ClassVar[str] = "sb3-ppo"
+
+    def check_run(self, config: TrainConfig) -> None:
+        """SB3 trains to a step budget."""
+        _check_budget(config)
+
+
+@dataclass
+class SB3SAC:
+    """Stable-Baselines3's SAC with its default hyperparameters and its tanh-squashed
+    Gaussian policy."""
+
+    name: ClassVar[str] = "sb3-sac"
+
+    def check_run(self, config: TrainConfig) -> None:
+        """SB3 trains to a step budget; its SAC policy is a Gaussian."""
+        if config.policy != "gaussian":
+            raise HtspgError(
+                f"sb3-sac has a (tanh-squashed) Gaussian policy only, not {config.policy!r}; "
+                "sb3-ppo takes every family"
+            )
+        _check_budget(config)
+
+
+def _check_budget(config: TrainConfig) -> None:
+    budget = config.max_env_steps
+    if isinstance(budget, bool) or not (isinstance(budget, int) and budget >= 1):
+        raise HtspgError(f"{config.algo} needs a step budget: max_env_steps >= 1")
+
+
+#: the Stable-Baselines3 peers by name (trainer ``sb3``; the optional extra ``htspg[sb3]``)
+PEERS: dict[str, type] = {cls.name: cls for cls in (SB3PPO, SB3SAC)}
+
+
+def learner_names() -> list[str]:
+    """Every algorithm name a config may give: htspg's own, then the peers."""
+    return [*ALGORITHMS, *PEERS]
+
+
+def params_class(algo: str) -> type:
+    """The dataclass of ``algo``'s hyperparameters (an htspg algorithm is its own)."""
+    if algo in ALGORITHMS:
+        return ALGORITHMS[algo]
+    if algo in PEERS:
+        return PEERS[algo]
+    raise choice_error("algorithm", algo, learner_names())
+
+
+def trainer_name(algo: str) -> str:
+    """``native`` for htspg's algorithms, ``sb3`` for the peers."""
+    params_class(algo)
+    return "sb3" if algo in PEERS else "native"
+
+
+__all__ = ["PEERS", "SB3PPO", "SB3SAC", "learner_names", "params_class", "trainer_name"]

@@ -1,0 +1,323 @@
+"""Run folders (docs/design.md §6), written and read the same way by every trainer and reader.
+
+One seed's run lives in ``OUT/<env>/<algo>-<policy>[-<tag>]/seed_<k>/``: ``config.json``
+(the run-level values, the algorithm's and the family's parameters nested, the task's
+parameters, the number of policy parameters and the htspg version), ``progress.csv`` (one
+row an iteration), ``summary.json`` (the final policy's evaluation) and, for htspg's own
+algorithms, ``checkpoint.npz``. The native runner and the Stable-Baselines3 trainer write
+them through this module; ``evaluate``, ``plot``, ``render`` and a sweep's "already finished"
+check read them through it.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol, TextIO
+
+import numpy as np
+
+from htspg import __version__
+from htspg.envs import make_task
+from htspg.envs.base import BatchedTask
+from htspg.errors import HtspgError
+from htspg.experiments.config import TrainConfig, make_config, make_policy, run_fields
+from htspg.experiments.evaluation import Evaluation
+from htspg.experiments.learners import params_class, trainer_name
+from htspg.experiments.store import CHECKPOINT_NAME, load_checkpoint, read_json, write_json
+from htspg.params import params_of
+from htspg.policies import Policy
+
+#: ``config.json`` keys that describe the run folder rather than configure the run
+RECORD_KEYS = ("seed", "task", "num_params", "htspg_version")
+#: keys of the flat config.json written before the nested parameters (htspg 0.1), renamed
+OLD_NAMES = {"demos": "demonstrations"}
+#: progress columns a Stable-Baselines3 peer has no value for: SB3 reports no per-iteration
+#: success, event rates or gradient norms, and peers' progress files keep no episode length
+NOT_FOR_PEERS = ("success_rate", "eval_episode_length", "estimate_norm", "grad_norm", "theta_norm")
+
+
+def run_dir(out: Path | str, env: str, algo: str, policy: str, seed: int, tag: str = "") -> Path:
+    """The folder of one seed's run: ``OUT/<env>/<algo>-<policy>[-<tag>]/seed_<k>``."""
+    name = f"{algo}-{policy}" + (f"-{tag}" if tag else "")
+    return Path(out) / env / name / f"seed_{seed}"
+
+
+def config_dir(out: Path | str, config: TrainConfig) -> Path:
+    """The folder holding every ``seed_<k>`` of a configuration."""
+    return run_dir(out, config.env, config.algo, config.policy, 0, config.tag).parent
+
+
+def check_writable(out: Path) -> None:
+    """Create ``out`` if needed and check that a file can be written in it.
+
+    The probe file has a unique name, so that jobs running in parallel into the same folder
+    do not delete each other's probe.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".htspg-write-test-"):
+            pass
+    except OSError as exc:
+        raise HtspgError(
+            f"output folder {out} is not writable ({exc.strerror}); choose another --out"
+        ) from exc
+
+
+def write_config(
+    folder: Path, config: TrainConfig, seed: int, task: BatchedTask, num_params: int
+) -> None:
+    """``config.json`` of one seed: the config without its seed list, plus the record."""
+    d = config.to_json()
+    d.pop("seeds")
+    record = {
+        "seed": seed,
+        "task": {"id": task.env_id, **task.config()},
+        "num_params": int(num_params),
+        "htspg_version": __version__,
+    }
+    write_json(folder / "config.json", {**d, **record})
+
+
+def config_from_json(raw: dict[str, Any]) -> TrainConfig:
+    """The config of a ``config.json``: the nested form, or the flat one of htspg 0.1 (whose
+    every hyperparameter sat at the top level, those of other algorithms included)."""
+    values = {OLD_NAMES.get(k, k): v for k, v in raw.items() if k not in RECORD_KEYS}
+    env, algo, policy = values.pop("env"), values.pop("algo"), values.pop("policy")
+    if "algo_params" not in values:  # flat: keep what this algorithm and family take
+        from htspg.distributions import family_params
+
+        own = {p.name for p in params_of(params_class(algo))}
+        own |= {p.name for p in family_params(policy)}
+        values = {k: v for k, v in values.items() if k in own or k in run_fields()}
+    return make_config(env, algo, policy, **{**values, "seeds": (int(raw["seed"]),)})
+
+
+def read_config(folder: Path) -> TrainConfig:
+    """The :class:`TrainConfig` a seed folder was trained with."""
+    path = folder / "config.json"
+    raw = read_json(path)
+    if not isinstance(raw, dict) or not {"env", "algo", "policy", "seed"} <= set(raw):
+        raise HtspgError(f"{path} is not an htspg run configuration")
+    return config_from_json(raw)
+
+
+def seed_dirs(path: Path) -> list[Path]:
+    """The seed folders at or under ``path`` (those holding a ``config.json``)."""
+    if (path / "config.json").exists():
+        return [path]
+    found = sorted(p.parent for p in path.rglob("config.json"))
+    if not found:
+        raise HtspgError(f"no run folders (with config.json) at or under {path}")
+    return found
+
+
+def final_params(folder: Path) -> np.ndarray:
+    """The parameters a run ended with (summary.json), or stands at (its checkpoint)."""
+    if (folder / "summary.json").exists():
+        summary = read_json(folder / "summary.json")
+        if "theta" in summary:
+            return np.asarray(summary["theta"], dtype=np.float64)
+    if (folder / CHECKPOINT_NAME).exists():
+        arrays, _ = load_checkpoint(folder / CHECKPOINT_NAME)
+        return np.asarray(arrays["state_theta"], dtype=np.float64)
+    raise HtspgError(f"{folder} has neither a summary.json with θ nor a checkpoint")
+
+
+@dataclass(frozen=True)
+class FinishedRun:
+    """A run read back from its folder: its config, task, policy and final parameters."""
+
+    folder: Path
+    config: TrainConfig
+    task: BatchedTask
+    policy: Policy
+    theta: np.ndarray
+
+
+def load_run(folder: Path) -> FinishedRun:
+    """Read a seed folder back as the policy it trained (for evaluate, render, reports)."""
+    config = read_config(folder)
+    if trainer_name(config.algo) != "native":
+        raise HtspgError(f"{folder} holds an SB3 model (model.zip); load it with SB3")
+    task = make_task(config.env)
+    return FinishedRun(folder, config, task, make_policy(config, task), final_params(folder))
+
+
+def progress_columns(task: BatchedTask, trainer: str = "native") -> list[str]:
+    """The columns of ``progress.csv`` for a task; a peer's lack what SB3 does not report."""
+    others = [f"{e}_rate" for e in task.event_reduce if e != task.success_event]
+    columns = [
+        "iteration",
+        "env_steps",
+        "trajectories",
+        "mean_return",
+        "success_rate",
+        *others,
+        "eval_mean_return",
+        "eval_success_rate",
+        *[f"eval_{c}" for c in others],
+        "eval_episode_length",
+        "estimate_norm",
+        "grad_norm",
+        "theta_norm",
+        "wall_s",
+    ]
+    if trainer == "native":
+        return columns
+    return [c for c in columns if c not in NOT_FOR_PEERS and c not in others]
+
+
+def eval_columns(task: BatchedTask, ev: Evaluation, i: int) -> dict[str, float]:
+    """The ``eval_*`` cells of seed ``i`` of an evaluation."""
+    row = {
+        "eval_mean_return": float(ev.mean_return[i]),
+        "eval_success_rate": float(ev.success_rate[i]),
+        "eval_episode_length": float(ev.episode_length[i]),
+    }
+    for name, values in ev.events.items():
+        if name != task.success_event:
+            row[f"eval_{name}_rate"] = float(values[i])
+    return row
+
+
+def final_summary(
+    task: BatchedTask, final: Evaluation, i: int, episodes: int, **counters: Any
+) -> dict[str, Any]:
+    """``summary.json`` of seed ``i`` of the final evaluation; ``counters`` are the seed,
+    iterations, env_steps, trajectories, wall_s and (for htspg's own runs) theta."""
+    return {
+        "seed": counters.pop("seed"),
+        "final_success_rate": float(final.success_rate[i]),
+        "final_mean_return": float(final.mean_return[i]),
+        **{
+            f"final_{name}_rate": float(v[i])
+            for name, v in final.events.items()
+            if name != task.success_event
+        },
+        "final_episode_length": float(final.episode_length[i]),
+        "final_eval_episodes": episodes,
+        **counters,
+    }
+
+
+def budget_used(config: TrainConfig, iterations: int, env_steps: int) -> bool:
+    """Whether a seed at ``iterations`` and ``env_steps`` has used its budget: the iterations,
+    or the environment steps when capped (SB3's peers: the steps alone)."""
+    if trainer_name(config.algo) != "native":
+        return env_steps >= config.max_env_steps
+    if iterations == config.iterations:
+        return True
+    return (
+        bool(config.max_env_steps)
+        and iterations < config.iterations
+        and (env_steps >= config.max_env_steps)
+    )
+
+
+def written_by(config: TrainConfig, folder: Path) -> bool:
+    """Whether ``folder``'s config.json was written by this configuration (seeds and budget
+    aside); False when it is missing or unreadable."""
+    try:
+        written = read_config(folder)
+    except HtspgError:
+        return False
+    return written.fingerprint() == config.fingerprint()
+
+
+def finished_summary(config: TrainConfig, folder: Path) -> dict[str, Any] | None:
+    """The summary of a seed finished by this configuration at this budget, else None."""
+    summary_path = folder / "summary.json"
+    if not summary_path.exists() or not written_by(config, folder):
+        return None
+    try:
+        summary = read_json(summary_path)
+    except HtspgError:
+        return None
+    if not isinstance(summary, dict):
+        return None
+    iterations, steps = summary.get("iterations"), summary.get("env_steps")
+    if not (isinstance(iterations, int) and isinstance(steps, int)):
+        return None
+    return summary if budget_used(config, iterations, steps) else None
+
+
+def progress_bar(total: int, desc: str, unit: str, enabled: bool, stream: TextIO | None) -> Any:
+    """The tqdm bar of a training call on stderr (``unit`` "steps" or "it")."""
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        unit_scale=unit == "steps",
+        file=stream or sys.stderr,
+        disable=not enabled,
+        dynamic_ncols=True,
+        leave=False,
+    )
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The outcome of training one config: each seed's summary, totals."""
+
+    config: TrainConfig
+    out: Path
+    summaries: list[dict[str, Any]]
+    wall_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The object ``htspg train --json`` prints."""
+        return {
+            "env": self.config.env,
+            "algo": self.config.algo,
+            "policy": self.config.policy,
+            "env_steps": int(sum(s["env_steps"] for s in self.summaries)),
+            "wall_s": self.wall_s,
+            "out": str(self.out),
+            "seeds": self.summaries,
+            "config": self.config.to_json(),
+        }
+
+
+class Trainer(Protocol):
+    """What trains a config into run folders: the native runner, the SB3 trainer."""
+
+    def __call__(
+        self,
+        config: TrainConfig,
+        out: Path | str = "runs",
+        *,
+        restart: bool = False,
+        progress: bool = True,
+        stream: TextIO | None = None,
+    ) -> RunResult: ...
+
+
+TrainerFunction = Callable[..., RunResult]
+
+__all__ = [
+    "FinishedRun",
+    "RunResult",
+    "Trainer",
+    "budget_used",
+    "check_writable",
+    "config_dir",
+    "config_from_json",
+    "eval_columns",
+    "final_params",
+    "final_summary",
+    "finished_summary",
+    "load_run",
+    "progress_bar",
+    "progress_columns",
+    "read_config",
+    "run_dir",
+    "seed_dirs",
+    "write_config",
+    "written_by",
+]
