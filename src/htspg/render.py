@@ -142,7 +142,7 @@ def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from htspg.experiments.store import atomic_write_bytes
+    from htspg.atomic import atomic_write_bytes
 
     fig = plt.figure(figsize=(1.6 * frames_per_row, 2.2 * len(rows)), layout="constrained")
     subfigs = np.atleast_1d(fig.subfigures(len(rows), 1))

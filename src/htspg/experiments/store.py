@@ -11,14 +11,15 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+# the atomic writers live below every module that writes files; re-exported here for the
+# callers of the run folders
+from htspg.atomic import atomic_write_bytes, atomic_write_text
 from htspg.errors import HtspgError
 
 CHECKPOINT_FORMAT = 1
@@ -29,34 +30,6 @@ def run_dir(out: Path, env: str, algo: str, policy: str, seed: int, tag: str = "
     """The folder of one seed's run: ``OUT/<env>/<algo>-<policy>[-<tag>]/seed_<k>``."""
     name = f"{algo}-{policy}" + (f"-{tag}" if tag else "")
     return Path(out) / env / name / f"seed_{seed}"
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the new one, never half."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """:func:`atomic_write_bytes` for UTF-8 text."""
-    atomic_write_bytes(path, text.encode())
 
 
 def write_json(path: Path, obj: Any) -> None:
