@@ -7,8 +7,14 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from htspg.experiments.aggregate import SeedCurves
-from htspg.plots import legend_columns, plot_learning_curves, plot_metric_curves, results_table
+from htspg.experiments.curves import SeedCurves
+from htspg.plots import (
+    Panel,
+    legend_columns,
+    plot_learning_curves,
+    plot_metric_curves,
+    results_table,
+)
 
 
 def _curves(label: str, success: float, seeds: int = 3) -> SeedCurves:
@@ -38,12 +44,12 @@ def test_legend_columns_fit_the_figure_width() -> None:
 
 
 def test_learning_curves_png_has_one_column_per_panel(tmp_path: Path) -> None:
-    panels = {
-        "mario": [_curves("HT-SPG (Cauchy)", 1.0), _curves("RPG (Gaussian)", 0.2)],
-        "pmc": [_curves("HT-SPG (Cauchy)", 0.9)],
-    }
+    panels = [
+        Panel("1D Mario", [_curves("HT-SPG (Cauchy)", 1.0), _curves("RPG (Gaussian)", 0.2)]),
+        Panel("Pathological Mountain Car", [_curves("HT-SPG (Cauchy)", 0.9)], "far goal"),
+    ]
     one, two = tmp_path / "one.png", tmp_path / "two.png"
-    plot_learning_curves({"mario": panels["mario"]}, one)
+    plot_learning_curves(panels[:1], one)
     plot_learning_curves(panels, two)
     w1, h1 = Image.open(one).size
     w2, h2 = Image.open(two).size
@@ -57,7 +63,22 @@ def test_metric_curves_png_and_table_rows(tmp_path: Path) -> None:
     path = tmp_path / "metrics.png"
     plot_metric_curves({"a": (steps, values)}, path, {"m1": "one", "m2": "two", "m3": "three"}, "t")
     assert Image.open(path).size[0] > Image.open(path).size[1] / 2
-    table = results_table({"mario": [_curves("X", 1.0), _curves("Y", 0.0)]})
+    table = results_table([Panel("1D Mario", [_curves("X", 1.0), _curves("Y", 0.0)])])
     rows = [line for line in table.splitlines() if line.startswith("| 1D Mario")]
     assert len(rows) == 2 and "| X | 3 | 1.00 [1.00, 1.00]" in rows[0]
     assert "never" in rows[1] and "| 1/3" not in rows[1]
+
+
+def test_results_table_has_a_column_per_trap_that_some_curve_has() -> None:
+    """A trap column appears where some curve's summaries have its key; "–" where they lack it."""
+    trapped = _curves("T", 0.5)
+    for s in trapped.summaries:
+        s["final_near_goal_rate"] = 0.25
+    panels = [Panel("A", [_curves("X", 1.0)]), Panel("B", [trapped])]
+    traps = {"final_near_goal_rate": "final trapped rate", "final_other_rate": "final other"}
+    header, rule, x_row, t_row = results_table(panels, traps=traps).splitlines()
+    assert "| final trapped rate [95% CI] |" in header and "other" not in header
+    assert header.count("|") == rule.count("|") == x_row.count("|") == t_row.count("|")
+    assert "| 1.00 [1.00, 1.00] | – |" in x_row
+    assert "| 0.50 [0.50, 0.50] | 0.25 [0.25, 0.25] |" in t_row
+    assert "trapped" not in results_table(panels)  # no traps given: no column

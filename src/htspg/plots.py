@@ -1,9 +1,17 @@
-"""Figures and tables: learning curves with 95% bootstrap bands, markdown result tables."""
+"""Figures and tables: learning curves with 95% bootstrap bands, markdown result tables.
+
+Below the experiments: this module knows no task. The caller passes each panel's title and
+success-axis label (:class:`Panel`), the metrics of :func:`plot_metric_curves` and the trap
+columns of :func:`results_table`; the statistics come from :mod:`htspg.stats`.
+"""
 
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -11,49 +19,41 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from htspg.experiments.aggregate import SeedCurves, bootstrap_ci, steps_to_threshold  # noqa: E402
-from htspg.experiments.store import atomic_write_bytes, atomic_write_text  # noqa: E402
+from htspg.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
+from htspg.stats import bootstrap_ci, steps_to_threshold  # noqa: E402
+
+if TYPE_CHECKING:
+    from htspg.experiments.curves import SeedCurves
 
 Array = np.ndarray
 
-TASK_TITLES = {
-    "mario": "1D Mario",
-    "pmc": "Pathological Mountain Car",
-    "pendulum": "Sparse Pendulum",
-    "hopper": "Sparse Hopper",
-}
-SUCCESS_LABELS = {
-    "mario": "success rate (coin collected)",
-    "pmc": "success rate (far goal, 500)",
-    "pendulum": "fraction of steps upright (±2°)",
-    "hopper": "success rate (got 2.0 past the start)",
-}
+
+@dataclass(frozen=True)
+class Panel:
+    """One column of a learning-curve figure and one block of rows of a results table."""
+
+    title: str
+    curves: Sequence[SeedCurves]
+    success_label: str = "success rate"
 
 
-def plot_learning_curves(
-    panels: dict[str, list[SeedCurves]],
-    path: Path,
-    statistic: str = "mean",
-    envs: dict[str, str] | None = None,
-) -> None:
+def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "mean") -> None:
     """One column per panel: success rate (top) and return (bottom) against environment steps.
 
     Lines are the ``statistic`` ("mean" or "iqm") over seeds, bands its 95% bootstrap interval.
-    Panels are keyed by task name or by a title; ``envs`` maps a title to its task.
     """
-    envs = envs or {}
     n = len(panels)
     fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 7.0), squeeze=False, layout="constrained")
-    for col, (task, curves_list) in enumerate(panels.items()):
-        for curves in curves_list:
+    for col, panel in enumerate(panels):
+        for curves in panel.curves:
             for row, values in enumerate((curves.success, curves.returns)):
                 ax = axes[row, col]
                 point, lo, hi = bootstrap_ci(values, statistic)
                 (line,) = ax.plot(curves.steps, point, label=f"{curves.label} (n={len(values)})")
                 ax.fill_between(curves.steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
         top, bottom = axes[0, col], axes[1, col]
-        top.set_title(TASK_TITLES.get(task, task))
-        top.set_ylabel(SUCCESS_LABELS.get(envs.get(task, task), "success rate"))
+        top.set_title(panel.title)
+        top.set_ylabel(panel.success_label)
         top.set_ylim(-0.03, 1.03)
         bottom.set_ylabel("evaluation episode return")
         for ax in (top, bottom):
@@ -83,15 +83,6 @@ def legend_columns(labels: list[str], width_in: float, most: int) -> int:
     longest = max((len(label) for label in labels), default=1)
     fits = int(width_in * 72 // (5 * longest + 40))
     return max(1, min(most, len(labels), fits))
-
-
-#: Sparse Hopper's evaluation columns plotted by :func:`plot_metric_curves`, with axis labels
-HOPPER_METRICS = {
-    "eval_mean_return": "sparse return (steps with x − x_init > 2)",
-    "eval_dense_reward_rate": "dense return (Hopper-v5 reward)",
-    "eval_episode_length": "steps survived per episode",
-    "eval_forward_distance_rate": "forward distance (final x − initial x)",
-}
 
 
 def plot_metric_curves(
@@ -139,41 +130,45 @@ def _fmt_ci(point: float, lo: float, hi: float, digits: int = 2) -> str:
 
 
 def results_table(
-    panels: dict[str, list[SeedCurves]], threshold: float = 0.9, envs: dict[str, str] | None = None
+    panels: Sequence[Panel], threshold: float = 0.9, traps: dict[str, str] | None = None
 ) -> str:
     """A markdown table: final success and return with 95% CIs, steps to threshold, wall time.
 
-    Where a task has a trap (PMC's 10 goal), a column gives the final rate of falling into it.
+    ``traps`` maps a summary key of a trap's final rate (PMC: ``final_near_goal_rate``) to its
+    column heading (``final trapped rate (10 goal)``); a column is added where some curve
+    has the key, with "–" in the rows of curves that lack it.
     """
-    envs = envs or {}
-    trapped = any("final_near_goal_rate" in c.summaries[0] for cs in panels.values() for c in cs)
+    columns = [
+        (key, heading)
+        for key, heading in (traps or {}).items()
+        if any(key in c.summaries[0] for panel in panels for c in panel.curves)
+    ]
     lines = [
         "| task | configuration | seeds | final success rate [95% CI] "
-        + ("| final trapped rate (10 goal) [95% CI] " if trapped else "")
+        + "".join(f"| {heading} [95% CI] " for _, heading in columns)
         + f"| final return [95% CI] | seeds reaching {threshold:g} | median steps to "
         f"{threshold:g} | env steps / seed | wall s / run |",
-        "|---|---|---|---|" + ("---|" if trapped else "") + "---|---|---|---|---|",
+        "|---|---|---|---|" + "---|" * len(columns) + "---|---|---|---|---|",
     ]
-    for task, curves_list in panels.items():
-        title = TASK_TITLES.get(task, task)
-        for c in curves_list:
+    for panel in panels:
+        for c in panel.curves:
             succ = np.array([s["final_success_rate"] for s in c.summaries])
             ret = np.array([s["final_mean_return"] for s in c.summaries])
             trap = ""
-            if trapped:
-                rates = [s.get("final_near_goal_rate") for s in c.summaries]
-                trap = (
+            for key, _ in columns:
+                rates = [s.get(key) for s in c.summaries]
+                trap += (
                     f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(np.array(rates))))} "
                     if None not in rates
                     else "| – "
                 )
-            reach = steps_to_threshold(c, threshold)
+            reach = steps_to_threshold(c.raw, threshold)
             reached = np.isfinite(reach)
             median = f"{np.median(reach[reached]):.3g}" if reached.any() else "never"
             steps = np.mean([s["env_steps"] for s in c.summaries])
             wall = max(s["wall_s"] for s in c.summaries)
             lines.append(
-                f"| {title} | {c.label} | {len(succ)} "
+                f"| {panel.title} | {c.label} | {len(succ)} "
                 f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(succ)))} {trap}"
                 f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(ret)), digits=1)} "
                 f"| {reached.sum()}/{len(reach)} | {median} | {steps:.3g} | {wall:.1f} |"

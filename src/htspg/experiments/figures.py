@@ -10,19 +10,16 @@ from typing import Any
 
 import numpy as np
 
+from htspg.envs import TASKS
 from htspg.errors import HtspgError
-from htspg.experiments.aggregate import (
-    bootstrap_ci,
-    late_fluctuation,
-    load_curves,
-    proportion_ci,
-    steps_to_threshold,
-)
 from htspg.experiments.config import make_config
+from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
+from htspg.experiments.hopper_report import hopper_outputs
 from htspg.experiments.store import run_dir, write_json
-from htspg.plots import plot_learning_curves, results_table, write_table
+from htspg.plots import Panel, plot_learning_curves, results_table, write_table
+from htspg.stats import late_fluctuation, mean_interval, seed_fraction, steps_to_threshold
 
 ALGO_LABELS = {"htspg": "HT-SPG", "rpg": "RPG", "momentum": "Momentum", "storm-pg": "STORM-PG"}
 
@@ -97,11 +94,27 @@ def run_figure(
     return summarize_figure(figure, out, seeds)
 
 
+def task_panel(panel: str, env: str, curves: list[SeedCurves]) -> Panel:
+    """A panel of ``env``'s curves: titled by the task where the panel is the task's own
+    (``panel`` is its name), else by ``panel``; the success axis labelled by the task."""
+    title = TASKS[panel].title if panel in TASKS else panel
+    return Panel(title, curves, TASKS[env].success_label)
+
+
+def trap_key(env: str) -> str | None:
+    """The summary key of the final rate of ``env``'s trap (PMC: ``final_near_goal_rate``),
+    or None when the task declares no trap."""
+    event = TASKS[env].trap_event
+    return f"final_{event}_rate" if event else None
+
+
 def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[str, Any]:
     """Aggregate the run folders of a figure into its PNG, table and ``results.json``."""
-    panels: dict[str, list] = {}
+    panels: dict[str, list[SeedCurves]] = {}
     panel_envs: dict[str, str] = {}
-    hopper: dict[str, Path] = {}  # label → configuration folder, for the Hopper panels
+    # per task declaring evaluation metrics (Sparse Hopper): label → configuration folder
+    metric_folders: dict[str, dict[str, Path]] = {}
+    traps: dict[str, str] = {}  # summary key → table heading, of the tasks' traps
     results: dict[str, Any] = {
         "figure": figure.name,
         "description": figure.description,
@@ -116,11 +129,15 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         panel = entry.panel or config.env
         panels.setdefault(panel, []).append(curves)
         panel_envs[panel] = config.env
-        if config.env == "hopper":
-            hopper[entry.display()] = folder
-        reach = steps_to_threshold(curves, figure.threshold)
+        task = TASKS[config.env]
+        if task.metrics:
+            metric_folders.setdefault(config.env, {})[entry.display()] = folder
+        trap = trap_key(config.env)
+        if trap:
+            traps[trap] = f"final {task.trap_label}"
+        reach = steps_to_threshold(curves.raw, figure.threshold)
         finals = {
-            key: _mean_ci([s[key] for s in curves.summaries])
+            key: mean_interval([s[key] for s in curves.summaries])
             for key in curves.summaries[0]
             if key.startswith("final_") and key.endswith(("_rate", "_return"))
         }
@@ -133,21 +150,19 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
                 **finals,
                 "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
                 "steps_to_threshold": [None if np.isnan(x) else float(x) for x in reach],
-                "late_fluctuation": _mean_ci(late_fluctuation(curves).tolist()),
+                "late_fluctuation": mean_interval(late_fluctuation(curves.raw)),
                 # the fraction of seeds whose final policy mostly succeeds (PMC: mostly
                 # reaches the 500 goal) and, where the task has a trap, mostly falls into it
-                "seeds_mostly_successful": _seed_fraction(curves.summaries, "final_success_rate"),
+                "seeds_mostly_successful": seed_fraction(
+                    [s["final_success_rate"] for s in curves.summaries]
+                ),
                 **(
-                    {
-                        "seeds_mostly_trapped": _seed_fraction(
-                            curves.summaries, "final_near_goal_rate"
-                        )
-                    }
-                    if "final_near_goal_rate" in curves.summaries[0]
+                    {"seeds_mostly_trapped": seed_fraction([s[trap] for s in curves.summaries])}
+                    if trap and trap in curves.summaries[0]
                     else {}
                 ),
                 "threshold": figure.threshold,
-                "env_steps_per_seed": _mean_ci([s["env_steps"] for s in curves.summaries]),
+                "env_steps_per_seed": mean_interval([s["env_steps"] for s in curves.summaries]),
                 "wall_s_max": max(s["wall_s"] for s in curves.summaries),
                 "seeds": [
                     {k: v for k, v in summary.items() if k != "theta"}
@@ -155,33 +170,18 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
                 ],
             }
         )
-    plot_learning_curves(panels, out / f"{figure.name}.png", envs=panel_envs)
+    figure_panels = [task_panel(p, panel_envs[p], curves) for p, curves in panels.items()]
+    plot_learning_curves(figure_panels, out / f"{figure.name}.png")
     write_table(
         out / f"{figure.name}.md",
         figure.description,
-        results_table(panels, figure.threshold, envs=panel_envs),
+        results_table(figure_panels, figure.threshold, traps),
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
         "policy; means over seeds with 95% percentile-bootstrap intervals.\n",
     )
-    if hopper:
-        from htspg.experiments.hopper_report import hopper_outputs
-
-        results["hopper"] = hopper_outputs(figure, out, hopper)
+    for env, folders in metric_folders.items():
+        results[env] = hopper_outputs(
+            figure.name, figure.description, out, folders, TASKS[env].metrics
+        )
     write_json(out / "results.json", results)
     return results
-
-
-def _mean_ci(values: list[float]) -> dict[str, Any]:
-    point, lo, hi = bootstrap_ci(np.asarray(values, dtype=np.float64))
-    return {"mean": float(point), "ci95": [float(lo), float(hi)]}
-
-
-def _seed_fraction(summaries: list[dict[str, Any]], key: str) -> dict[str, Any]:
-    """The fraction of seeds whose ``key`` is at least 0.5, with its Wilson interval."""
-    hits = sum(s[key] >= 0.5 for s in summaries)
-    return {
-        "fraction": hits / len(summaries),
-        "seeds": hits,
-        "of": len(summaries),
-        "ci95": list(proportion_ci(hits, len(summaries))),
-    }

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from htspg.experiments.aggregate import load_curves
+from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.evaluation import evaluate
 from htspg.experiments.runfolder import load_run, read_config, seed_dirs
 
@@ -33,13 +33,16 @@ def evaluate_run_dir(path: Path, episodes: int, seed: int) -> list[dict[str, Any
 
 def plot_dir(path: Path, out: Path | None, statistic: str) -> Path:
     """Plot every configuration (folder of seed folders) under ``path``, one panel per task."""
+    from htspg.experiments.figures import task_panel
     from htspg.plots import plot_learning_curves
 
     config_dirs = sorted({folder.parent for folder in seed_dirs(path)})
-    panels: dict[str, list] = {}
+    panels: dict[str, list[SeedCurves]] = {}
     for d in config_dirs:
         env = read_config(next(iter(sorted(d.glob("seed_*"))))).env
         panels.setdefault(env, []).append(load_curves(d, d.name))
     target = out or path / "curves.png"
-    plot_learning_curves(panels, target, statistic)
+    plot_learning_curves(
+        [task_panel(env, env, curves) for env, curves in panels.items()], target, statistic
+    )
     return target

@@ -15,40 +15,46 @@ from typing import Any
 import numpy as np
 
 from htspg.envs import make_task
-from htspg.experiments.aggregate import load_metric
-from htspg.experiments.figures import Figure
-from htspg.experiments.store import read_json, read_progress
-from htspg.plots import HOPPER_METRICS, plot_metric_curves
+from htspg.experiments.curves import last_eval_steps, load_metric
+from htspg.experiments.store import read_json
+from htspg.plots import plot_metric_curves
 from htspg.rollout import draw_noise, rollout
+from htspg.stats import cluster_interval
 
 SNAPSHOT_EPISODES = 20
-BOOTSTRAP_RESAMPLES = 2000
 
 
-def hopper_outputs(figure: Figure, out: Path, folders: dict[str, Path]) -> dict[str, Any]:
-    """Write ``<figure>-metrics.png`` (and the snapshot outputs); return what they show."""
-    end = min(_last_eval_steps(folder) for folder in folders.values())
+def hopper_outputs(
+    name: str, description: str, out: Path, folders: dict[str, Path], metrics: dict[str, str]
+) -> dict[str, Any]:
+    """Write ``<name>-metrics.png``, one panel per evaluation column of ``metrics`` (column →
+    axis label), and for ``hopper-snapshots`` the snapshot outputs; return what they show.
+
+    ``name`` and ``description`` are the figure's; ``folders`` maps a label to its
+    configuration folder.
+    """
+    end = min(last_eval_steps(folder) for folder in folders.values())
     curves = {}
     final: dict[str, Any] = {}
     for label, folder in folders.items():
         values = {}
-        for metric in HOPPER_METRICS:
+        for metric in metrics:
             steps, values[metric] = load_metric(folder, metric, end)
         curves[label] = (steps, values)
         final[label] = {
-            metric: _cluster_ci([v[-1:] for v in values[metric]]) for metric in HOPPER_METRICS
+            metric: cluster_interval([v[-1:] for v in values[metric]]) for metric in metrics
         }
-    png = out / f"{figure.name}-metrics.png"
-    plot_metric_curves(curves, png, HOPPER_METRICS, figure.description.split(":")[0])
+    png = out / f"{name}-metrics.png"
+    plot_metric_curves(curves, png, metrics, description.split(":")[0])
     report: dict[str, Any] = {"metrics_png": str(png), "at_common_end": final, "end_steps": end}
-    if figure.name == "hopper-snapshots":
+    if name == "hopper-snapshots":
         report["survival"] = {
             label: survival(folder, SNAPSHOT_EPISODES) for label, folder in folders.items()
         }
         from htspg.render import strip_in_subprocess
 
         runs = {label: sorted(folder.glob("seed_*"))[0] for label, folder in folders.items()}
-        strip_png = out / f"{figure.name}-frames.png"
+        strip_png = out / f"{name}-frames.png"
         report["strip_png"] = str(strip_png)
         report["strip_steps_survived"] = strip_in_subprocess(strip_png, runs)
         lines = [
@@ -62,7 +68,7 @@ def hopper_outputs(figure: Figure, out: Path, folders: dict[str, Path]) -> dict[
             "|---|---|---|---|\n" + "\n".join(lines) + "\n\n"
             f"Frames: {report['strip_png']}\n"
         )
-        with open(out / f"{figure.name}.md", "a") as f:
+        with open(out / f"{name}.md", "a") as f:
             f.write(table)
     return report
 
@@ -82,32 +88,9 @@ def survival(config_dir: Path, episodes: int) -> dict[str, Any]:
         xi = draw_noise(task, policy.family, [rng], episodes, horizon=task.max_episode_steps)
         lengths.append(rollout(task, policy, theta[None], xi).length.astype(np.float64))
     return {
-        **_cluster_ci(lengths),
+        **cluster_interval(lengths),
         "iteration": int(min(iterations)),
         "seeds": len(lengths),
         "episodes_per_seed": episodes,
         "per_seed_mean": [float(np.mean(x)) for x in lengths],
     }
-
-
-def _cluster_ci(groups: list[np.ndarray]) -> dict[str, Any]:
-    """The mean over all values and a bootstrap interval resampling whole groups (seeds)."""
-    groups = [np.asarray(g, dtype=np.float64) for g in groups]
-    pooled = np.concatenate(groups)
-    rng = np.random.default_rng(0)
-    stats = []
-    for _ in range(BOOTSTRAP_RESAMPLES):
-        pick = rng.integers(0, len(groups), len(groups))
-        stats.append(np.concatenate([groups[i] for i in pick]).mean())
-    lo, hi = np.percentile(stats, [2.5, 97.5])
-    return {"mean": float(pooled.mean()), "ci95": [float(lo), float(hi)]}
-
-
-def _last_eval_steps(config_dir: Path) -> float:
-    """The smallest, over seeds, of the step count at a seed's last evaluation."""
-    ends = []
-    for d in sorted(config_dir.glob("seed_*")):
-        rows = read_progress(d / "progress.csv")
-        rows = [r for r in rows if r.get("eval_mean_return") is not None]
-        ends.append(float(rows[-1]["env_steps"]))
-    return min(ends)

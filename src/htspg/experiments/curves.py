@@ -1,5 +1,7 @@
-"""Statistics over seeds: learning curves on a common step grid, means and IQMs with 95%
-bootstrap intervals (rliable's recommendations: report intervals, never best-of runs)."""
+"""Learning curves read from run folders: every seed of a configuration on one step grid.
+
+The statistics over these arrays are in :mod:`htspg.stats`; the figures in :mod:`htspg.plots`.
+"""
 
 from __future__ import annotations
 
@@ -7,45 +9,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.stats
 from numpy.typing import NDArray
 
 from htspg.experiments.store import read_json, read_progress
 
 Array = NDArray[np.float64]
-BOOTSTRAP_RESAMPLES = 2000
-
-
-def iqm(values: Array, axis: int = 0) -> Array:
-    """Interquartile mean: the mean of the middle 50% (scipy's 25%-trimmed mean)."""
-    return scipy.stats.trim_mean(values, 0.25, axis=axis)
-
-
-def bootstrap_ci(
-    values: Array, statistic: str = "mean", confidence: float = 0.95, seed: int = 0
-) -> tuple[Array, Array, Array]:
-    """The statistic over axis 0 (seeds) and its percentile-bootstrap interval.
-
-    ``values`` is ``[n_seeds, ...]``; returns (point, low, high), each shaped
-    ``values.shape[1:]``.
-    With a single seed the interval collapses to the point.
-    """
-    values = np.asarray(values, dtype=np.float64)
-    fn = np.mean if statistic == "mean" else iqm
-    point = fn(values, axis=0)
-    if len(values) < 2 or np.all(values == values[:1]):
-        return point, point.copy(), point.copy()
-    res = scipy.stats.bootstrap(
-        (values,),
-        lambda x, axis: fn(x, axis=axis),
-        axis=0,
-        vectorized=True,
-        confidence_level=confidence,
-        n_resamples=BOOTSTRAP_RESAMPLES,
-        method="percentile",
-        random_state=np.random.default_rng(seed),
-    )
-    return point, res.confidence_interval.low, res.confidence_interval.high
 
 
 @dataclass(frozen=True)
@@ -108,28 +76,11 @@ def load_metric(
     return steps, np.stack(values)
 
 
-def steps_to_threshold(curves: SeedCurves, threshold: float) -> Array:
-    """Per seed, the environment steps simulated when an evaluation first reached
-    ``threshold`` success (NaN where none did), over the seed's whole run."""
-    out = np.full(len(curves.raw), np.nan)
-    for i, (x, y) in enumerate(curves.raw):
-        hit = np.flatnonzero(y >= threshold)
-        if hit.size:
-            out[i] = x[hit[0]]
-    return out
-
-
-def late_fluctuation(curves: SeedCurves, fraction: float = 0.5) -> Array:
-    """Per seed, the standard deviation of its evaluation success rates over the last
-    ``fraction`` of its evaluations: how much a run still swings once it has trained."""
-    out = np.empty(len(curves.raw))
-    for i, (_, y) in enumerate(curves.raw):
-        tail = y[int(len(y) * (1.0 - fraction)) :]
-        out[i] = float(np.std(tail)) if len(tail) else np.nan
-    return out
-
-
-def proportion_ci(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a proportion (sensible at 0/n and n/n, unlike a bootstrap)."""
-    ci = scipy.stats.binomtest(successes, trials).proportion_ci(confidence, method="wilson")
-    return float(ci.low), float(ci.high)
+def last_eval_steps(config_dir: Path) -> float:
+    """The smallest, over seeds, of the step count at a seed's last evaluation."""
+    ends = []
+    for d in sorted(Path(config_dir).glob("seed_*")):
+        rows = read_progress(d / "progress.csv")
+        rows = [r for r in rows if r.get("eval_mean_return") is not None]
+        ends.append(float(rows[-1]["env_steps"]))
+    return min(ends)

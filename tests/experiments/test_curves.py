@@ -1,0 +1,62 @@
+"""Curves read from run folders: every seed on one step grid, a seed's latest evaluation at
+or before each point, the grid ending where the shortest seed does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from htspg.experiments.curves import last_eval_steps, load_curves, load_metric
+from htspg.experiments.store import write_json, write_progress
+
+COLUMNS = ["iteration", "env_steps", "eval_success_rate", "eval_mean_return", "eval_length"]
+
+
+def _seed(folder: Path, evals: list[tuple[float, float]], summary: bool = True) -> None:
+    """A seed folder with an evaluation at each (env_steps, success) and a training row (no
+    evaluation) between evaluations."""
+    rows = []
+    for k, (steps, success) in enumerate(evals):
+        rows.append(
+            {"iteration": 2 * k, "env_steps": steps, "eval_success_rate": success,
+             "eval_mean_return": 10 * success, "eval_length": 100.0 + k}
+        )  # fmt: skip
+        rows.append({"iteration": 2 * k + 1, "env_steps": steps + 5.0})
+    write_progress(folder / "progress.csv", rows, COLUMNS)
+    if summary:
+        write_json(folder / "summary.json", {"final_success_rate": evals[-1][1]})
+
+
+@pytest.fixture
+def config_dir(tmp_path: Path) -> Path:
+    d = tmp_path / "mario" / "htspg-cauchy"
+    _seed(d / "seed_0", [(0.0, 0.0), (50.0, 0.5), (100.0, 1.0)])
+    _seed(d / "seed_1", [(0.0, 0.0), (40.0, 0.25), (80.0, 0.75)], summary=False)
+    (d / "seed_2").mkdir()  # no progress.csv yet: not a seed of the curves
+    return d
+
+
+def test_load_curves_puts_every_seed_on_one_grid(config_dir: Path) -> None:
+    curves = load_curves(config_dir, grid_points=5)
+    assert curves.label == "htspg-cauchy"
+    np.testing.assert_array_equal(curves.steps, [0.0, 20.0, 40.0, 60.0, 80.0])  # ends at 80
+    np.testing.assert_array_equal(curves.success, [[0, 0, 0, 0.5, 0.5], [0, 0, 0.25, 0.25, 0.75]])
+    np.testing.assert_array_equal(curves.returns, 10 * curves.success)
+    assert [s["final_success_rate"] for s in curves.summaries] == [1.0]  # seed 1 unfinished
+    (x0, y0), (x1, y1) = curves.raw  # every evaluation, past the grid's end
+    assert x0.tolist() == [0.0, 50.0, 100.0] and y0.tolist() == [0.0, 0.5, 1.0]
+    assert x1.tolist() == [0.0, 40.0, 80.0] and y1.tolist() == [0.0, 0.25, 0.75]
+    assert load_curves(config_dir, "HT-SPG (Cauchy)").label == "HT-SPG (Cauchy)"
+    with pytest.raises(FileNotFoundError):
+        load_curves(config_dir / "seed_2")
+
+
+def test_load_metric_and_last_eval_steps(config_dir: Path) -> None:
+    (config_dir / "seed_2").rmdir()
+    end = last_eval_steps(config_dir)
+    assert end == 80.0
+    steps, values = load_metric(config_dir, "eval_length", end, grid_points=3)
+    np.testing.assert_array_equal(steps, [0.0, 40.0, 80.0])
+    np.testing.assert_array_equal(values, [[100.0, 100.0, 101.0], [100.0, 101.0, 102.0]])

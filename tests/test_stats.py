@@ -1,0 +1,132 @@
+"""Statistics over seeds: bootstrap intervals of any aggregate, Wilson and cluster intervals,
+the per-seed summaries of evaluation curves."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from htspg.stats import (
+    bootstrap_ci,
+    cluster_interval,
+    interval_estimate,
+    iqm,
+    late_fluctuation,
+    mean_interval,
+    proportion_ci,
+    seed_fraction,
+    steps_to_threshold,
+)
+
+
+def _values(seeds: int = 7, points: int = 5) -> np.ndarray:
+    return np.random.default_rng(3).standard_cauchy((seeds, points))
+
+
+def test_iqm_is_the_mean_of_the_middle_half() -> None:
+    assert iqm(np.array([0.0, 1.0, 2.0, 3.0, 100.0, -100.0, 1.5, 2.5])) == pytest.approx(1.75)
+    assert iqm(_values(), axis=0).shape == (5,)
+
+
+@pytest.mark.parametrize("aggregate", [np.mean, iqm, np.median])
+def test_interval_estimate_is_scipys_percentile_bootstrap_over_seeds(aggregate) -> None:
+    """Any aggregate: its value over axis 0, and scipy's percentile bootstrap at seed 0 with
+    2000 resamples, to the bit."""
+    values = _values()
+    point, lo, hi = interval_estimate(values, aggregate)
+    res = scipy.stats.bootstrap(
+        (values,),
+        lambda x, axis: aggregate(x, axis=axis),
+        axis=0,
+        vectorized=True,
+        confidence_level=0.95,
+        n_resamples=2000,
+        method="percentile",
+        random_state=np.random.default_rng(0),
+    )
+    np.testing.assert_array_equal(point, aggregate(values, axis=0))
+    np.testing.assert_array_equal(lo, res.confidence_interval.low)
+    np.testing.assert_array_equal(hi, res.confidence_interval.high)
+    assert np.all(lo <= hi)
+    other = interval_estimate(values, aggregate, seed=1, resamples=500, confidence=0.5)
+    assert not np.array_equal(other[1], lo)
+
+
+def test_bootstrap_ci_names_the_mean_and_the_iqm() -> None:
+    values = _values()
+    for name, fn in (("mean", np.mean), ("iqm", iqm)):
+        got, want = bootstrap_ci(values, name), interval_estimate(values, fn)
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="median"):
+        bootstrap_ci(values, "median")
+
+
+def test_the_interval_collapses_for_one_seed_or_identical_seeds() -> None:
+    for values in (np.array([[0.3, 0.7]]), np.tile([0.3, 0.7], (4, 1))):
+        point, lo, hi = bootstrap_ci(values)
+        np.testing.assert_array_equal(point, [0.3, 0.7])
+        np.testing.assert_array_equal(lo, point)
+        np.testing.assert_array_equal(hi, point)
+        assert lo is not point and hi is not point  # copies, safe to change
+
+
+def test_mean_interval_is_json() -> None:
+    out = mean_interval([1.0, 2.0, 3.0, 10.0])
+    point, lo, hi = bootstrap_ci(np.array([1.0, 2.0, 3.0, 10.0]))
+    assert out == {"mean": 4.0, "ci95": [float(lo), float(hi)]}
+    assert all(type(x) is float for x in (out["mean"], *out["ci95"]))
+    assert mean_interval([2.0]) == {"mean": 2.0, "ci95": [2.0, 2.0]}
+
+
+def test_proportion_and_seed_fraction_use_wilson_intervals() -> None:
+    lo, hi = proportion_ci(0, 10)
+    assert lo == 0.0 and 0.2 < hi < 0.35
+    lo, hi = proportion_ci(10, 10)
+    assert hi == pytest.approx(1.0) and 0.65 < lo < 0.8
+    frac = seed_fraction([0.2, 0.5, 0.9, 0.49])
+    assert frac == {"fraction": 0.5, "seeds": 2, "of": 4, "ci95": list(proportion_ci(2, 4))}
+    assert type(frac["seeds"]) is int and type(frac["fraction"]) is float
+    assert seed_fraction([0.2, 0.5, 0.9], at_least=0.9)["seeds"] == 1
+
+
+def test_cluster_interval_resamples_whole_groups() -> None:
+    """The point is the mean over all values (groups weigh by their size); groups with the
+    same mean give no spread however their values spread within them."""
+    groups = [np.array([1.0, 3.0]), np.array([2.0, 2.0, 2.0, 2.0]), np.array([0.0, 4.0])]
+    assert cluster_interval(groups) == {"mean": 2.0, "ci95": [2.0, 2.0]}
+    uneven = [np.array([0.0]), np.array([10.0, 10.0, 10.0])]
+    out = cluster_interval(uneven)
+    assert out["mean"] == 7.5 and out["ci95"][0] == 0.0 and out["ci95"][1] == 10.0
+    spread = list(np.random.default_rng(1).normal(size=(6, 3)))
+    out = cluster_interval(spread)
+    assert out == cluster_interval(spread)  # seeded: the same every time
+    assert out["ci95"][0] < out["mean"] < out["ci95"][1]
+    assert out != cluster_interval(spread, seed=1)
+    assert cluster_interval(spread, resamples=10) != out
+
+
+def test_steps_to_threshold_and_late_fluctuation_of_raw_runs() -> None:
+    x = np.array([0.0, 10.0, 20.0, 30.0])
+    runs = [(x, np.array([0.0, 0.5, 0.95, 0.9])), (x, np.array([0.0, 0.1, 0.2, 0.3]))]
+    reach = steps_to_threshold(runs, 0.9)
+    assert reach[0] == 20.0 and np.isnan(reach[1])
+    assert steps_to_threshold([(x.tolist(), [1.0, 1.0, 1.0, 1.0])], 0.9).tolist() == [0.0]
+    late = late_fluctuation(runs)
+    np.testing.assert_allclose(late, [np.std([0.95, 0.9]), np.std([0.2, 0.3])])
+    assert late_fluctuation(runs, fraction=0.25).tolist() == [0.0, 0.0]
+
+
+def test_stats_and_plots_sit_below_the_experiments() -> None:
+    """htspg.stats loads neither plotting nor the experiments; htspg.plots not the experiments."""
+    code = (
+        "import sys, htspg.stats; a = set(sys.modules); import htspg.plots; b = set(sys.modules)\n"
+        "print(any(m.startswith(('htspg.experiments', 'matplotlib', 'torch')) for m in a))\n"
+        "print(any(m.startswith('htspg.experiments') for m in b))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
