@@ -17,7 +17,8 @@ from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
 from htspg.experiments.hopper_report import hopper_outputs
-from htspg.experiments.store import run_dir, write_json
+from htspg.experiments.runfolder import config_dir
+from htspg.experiments.store import write_json
 from htspg.plots import Panel, plot_learning_curves, results_table, write_table
 from htspg.stats import late_fluctuation, mean_interval, seed_fraction, steps_to_threshold
 
@@ -122,9 +123,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     }
     for entry in figure.entries:
         config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
-        folder = run_dir(
-            out / "runs", config.env, config.algo, config.policy, seeds[0], config.tag
-        ).parent
+        folder = config_dir(out / "runs", config)
         curves = load_curves(folder, entry.display())
         panel = entry.panel or config.env
         panels.setdefault(panel, []).append(curves)

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from htspg.envs import make_task
 from htspg.experiments.curves import last_eval_steps, load_metric
+from htspg.experiments.runfolder import load_run
 from htspg.experiments.store import read_json
 from htspg.plots import plot_metric_curves
 from htspg.rollout import draw_noise, rollout
@@ -76,17 +76,14 @@ def hopper_outputs(
 def survival(config_dir: Path, episodes: int) -> dict[str, Any]:
     """Steps survived per episode by each seed's final policy, over ``episodes`` fresh
     episodes per seed: the mean and its cluster-bootstrap 95% interval."""
-    from htspg.render import load_run
-
-    task = make_task("hopper")
     lengths, iterations = [], []
     for folder in sorted(config_dir.glob("seed_*")):
-        policy, theta = load_run(folder)
-        seed = int(read_json(folder / "config.json")["seed"])
+        run = load_run(folder)
+        task, policy = run.task, run.policy
         iterations.append(int(read_json(folder / "summary.json")["iterations"]))
-        rng = np.random.default_rng([seed, 7])
+        rng = np.random.default_rng([run.config.seeds[0], 7])
         xi = draw_noise(task, policy.family, [rng], episodes, horizon=task.max_episode_steps)
-        lengths.append(rollout(task, policy, theta[None], xi).length.astype(np.float64))
+        lengths.append(rollout(task, policy, run.theta[None], xi).length.astype(np.float64))
     return {
         **cluster_interval(lengths),
         "iteration": int(min(iterations)),

@@ -26,12 +26,6 @@ CHECKPOINT_FORMAT = 1
 CHECKPOINT_NAME = "checkpoint.npz"
 
 
-def run_dir(out: Path, env: str, algo: str, policy: str, seed: int, tag: str = "") -> Path:
-    """The folder of one seed's run: ``OUT/<env>/<algo>-<policy>[-<tag>]/seed_<k>``."""
-    name = f"{algo}-{policy}" + (f"-{tag}" if tag else "")
-    return Path(out) / env / name / f"seed_{seed}"
-
-
 def write_json(path: Path, obj: Any) -> None:
     """Write ``obj`` as indented JSON, atomically."""
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
