@@ -1,4 +1,9 @@
-"""Tests shared by the 1-D tasks: Gymnasium conformance and batched/Gymnasium agreement."""
+"""Tests shared by the 1-D tasks: ids and limits, truncation, and agreement of the batched and
+Gymnasium forms over whole episodes with clipped actions and every event.
+
+What every registered task must meet (the env checker, seeding, parameters, a short
+agreement rollout) is in ``test_registry.py``.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +11,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils import seeding
-from gymnasium.utils.env_checker import check_env
 
 import htspg
-from htspg.envs import ENV_IDS, TASKS, BatchedTask, canonical_env_name, make_task
-from htspg.errors import HtspgError
+from htspg.envs import ENV_IDS, TASKS, BatchedTask, make_task
 
 ENVS: list[tuple[str, str, int]] = [
     ("mario", "htspg/Mario1D-v0", 200),
@@ -52,16 +55,6 @@ def test_registered_ids_match_tasks() -> None:
         assert TASKS[name].max_episode_steps == limit
 
 
-@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space")
-@pytest.mark.parametrize("env_id", [env_id for _, env_id, _ in ENVS])
-def test_check_env_passes(env_id: str) -> None:
-    """Gymnasium's env checker accepts every task."""
-    env = gym.make(env_id)
-    check_env(env.unwrapped, skip_render_check=True)
-    assert isinstance(env.observation_space, gym.spaces.Box)
-    assert env.observation_space.dtype == np.float32
-
-
 @pytest.mark.parametrize(("name", "env_id", "limit"), ENVS)
 def test_make_truncates_at_max_episode_steps(name: str, env_id: str, limit: int) -> None:
     """`gymnasium.make` truncates after exactly `max_episode_steps` when nothing terminates."""
@@ -73,19 +66,6 @@ def test_make_truncates_at_max_episode_steps(name: str, env_id: str, limit: int)
         _, _, terminated, truncated, _ = env.step(action)
         assert not terminated
         assert truncated == (t == limit)
-
-
-@pytest.mark.parametrize(("alias", "env_id"), [(n, i) for n, i, _ in ENVS])
-def test_make_task_accepts_alias_and_id(alias: str, env_id: str) -> None:
-    """`make_task` resolves both the CLI alias and the Gymnasium id to the same task."""
-    assert canonical_env_name(env_id) == alias
-    assert type(make_task(alias)) is type(make_task(env_id)) is TASKS[alias]
-
-
-def test_unknown_env_name_raises() -> None:
-    """An unknown task name is a user-facing error naming the allowed ones."""
-    with pytest.raises(HtspgError, match="mario"):
-        make_task("nope")
 
 
 @pytest.mark.parametrize(("name", "env_id", "limit"), ENVS)
@@ -134,53 +114,6 @@ def test_agreement_rollouts_cover_every_event(name: str) -> None:
     assert all(total > 0 for total in totals.values()), totals
 
 
-def _rollout(name: str, seed: int, steps: int = 100) -> tuple[np.ndarray, np.ndarray]:
-    """Observations and rewards of one Gymnasium episode with seeded random actions."""
-    env = gym.make(ENV_IDS[name])
-    obs, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    observations, rewards = [obs], []
-    for _ in range(steps):
-        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-        observations.append(obs)
-        rewards.append(reward)
-        if terminated or truncated:
-            break
-    return np.array(observations), np.array(rewards)
-
-
-@pytest.mark.parametrize("name", NAMES)
-def test_same_seed_same_rollout(name: str) -> None:
-    """Two episodes with the same seed are identical; a different seed gives another one."""
-    obs_a, rew_a = _rollout(name, seed=5)
-    obs_b, rew_b = _rollout(name, seed=5)
-    np.testing.assert_array_equal(obs_a, obs_b)
-    np.testing.assert_array_equal(rew_a, rew_b)
-    obs_c, _ = _rollout(name, seed=6)
-    assert obs_a.shape != obs_c.shape or not np.array_equal(obs_a, obs_c)
-
-
-@pytest.mark.parametrize("name", NAMES)
-def test_batched_same_seed_same_rollout(name: str) -> None:
-    """The batched form draws only from the rng it is given: same seed, same arrays."""
-
-    def run(seed: int) -> list[np.ndarray]:
-        task = make_task(name)
-        rng = np.random.default_rng(seed)
-        state = task.initial_state(rng, 16)
-        out = [task.observe(state)]
-        for _ in range(50):
-            action = rng.normal(0.0, 2.0 * task.action_high[0], size=(16, task.act_dim))
-            tr = task.step(state, action)
-            state = tr.next_state
-            out += [task.observe(state), tr.reward, tr.terminated]
-        return out
-
-    first, second, other = run(3), run(3), run(4)
-    assert all(np.array_equal(x, y) for x, y in zip(first, second, strict=True))
-    assert not all(np.array_equal(x, y) for x, y in zip(first, other, strict=True))
-
-
 def _random_states(name: str, rng: np.random.Generator, n: int) -> np.ndarray:
     """States spread over each task's whole state space, plus boundary points."""
     if name == "mario":
@@ -216,14 +149,3 @@ def test_batched_step_equals_single_steps(name: str) -> None:
         for key in batch.events:
             assert single.events[key][0] == batch.events[key][i]
         np.testing.assert_array_equal(task.observe(states[i : i + 1])[0], task.observe(states)[i])
-
-
-@pytest.mark.parametrize("name", NAMES)
-def test_initial_state_batch_equals_sequential_draws(name: str) -> None:
-    """`initial_state(rng, n)` equals n successive single draws from the same generator."""
-    task = make_task(name)
-    batch = task.initial_state(np.random.default_rng(9), 8)
-    rng = np.random.default_rng(9)
-    singles = np.concatenate([task.initial_state(rng, 1) for _ in range(8)])
-    assert batch.shape == (8, task.state_dim)
-    np.testing.assert_array_equal(batch, singles)

@@ -9,11 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils import seeding
-from gymnasium.utils.env_checker import check_env
 
 from htspg.distributions import make_family
 from htspg.envs import ENV_IDS, TASKS, make_task
-from htspg.envs.hopper import SPARSE_THRESHOLD, SparseHopper
+from htspg.envs.hopper import SPARSE_THRESHOLD, SparseHopper, SparseHopperParams
 from htspg.policies import MLPLocation, Policy
 from htspg.rollout import draw_noise, rollout
 
@@ -41,13 +40,6 @@ def test_import_htspg_does_not_import_mujoco() -> None:
     assert out.stdout.strip() == "False"
 
 
-@pytest.mark.filterwarnings("ignore::UserWarning")
-def test_check_env_passes() -> None:
-    """Gymnasium's env checker accepts the env."""
-    env = gym.make(ENV_ID)
-    check_env(env.unwrapped, skip_render_check=True)
-
-
 def test_spaces_and_parameters_are_hopper_v5s() -> None:
     """Observation and action spaces, frame skip and health ranges equal Hopper-v5's."""
     ours, ref = gym.make(ENV_ID).unwrapped, gym.make("Hopper-v5").unwrapped
@@ -57,6 +49,19 @@ def test_spaces_and_parameters_are_hopper_v5s() -> None:
     for name in ("_healthy_z_range", "_healthy_angle_range", "_healthy_state_range"):
         assert getattr(ours, name) == getattr(ref, name)
     assert ours._reset_noise_scale == ref._reset_noise_scale == 5e-3
+
+
+def test_threshold_is_configurable_and_other_kwargs_reach_hopper_v5() -> None:
+    """The threshold is the task's one parameter; the face passes Hopper-v5's own kwargs on."""
+    assert SparseHopper().config() == {"threshold": 2.0, "dynamics": "gymnasium Hopper-v5"}
+    assert SparseHopper(threshold=1).params == SparseHopperParams(threshold=1.0)
+    env = gym.make(ENV_ID, threshold=3.0, reset_noise_scale=0.0).unwrapped
+    assert env.threshold == 3.0 and env._reset_noise_scale == 0.0
+    for bad in (float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="must be finite"):
+            SparseHopperParams(threshold=bad)
+        with pytest.raises(ValueError, match="must be finite"):
+            gym.make(ENV_ID, threshold=bad)
 
 
 def _shift_torso(env: gym.Env, dx: float, x_speed: float) -> None:
@@ -158,14 +163,6 @@ def test_state_size_matches_mujoco(task: SparseHopper) -> None:
     import mujoco
 
     assert mujoco.mj_stateSize(task.env.model, task._spec) == task.state_dim == 19
-
-
-def test_initial_state_batch_equals_sequential_draws(task: SparseHopper) -> None:
-    """`initial_state(rng, n)` equals n successive single draws from the same generator."""
-    batch = task.initial_state(np.random.default_rng(9), 6)
-    rng = np.random.default_rng(9)
-    singles = np.concatenate([task.initial_state(rng, 1) for _ in range(6)])
-    np.testing.assert_array_equal(batch, singles)
 
 
 def test_batched_step_equals_single_steps_and_is_pure(task: SparseHopper) -> None:

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from htspg.envs.mario import Mario1D, Mario1DEnv
+from htspg.envs.mario import Mario1D, Mario1DEnv, MarioParams
 
 states = st.floats(0.0, 1.0, allow_nan=False)
 actions = st.floats(-1.0, 1.0, allow_nan=False)
@@ -100,3 +100,11 @@ def test_start_is_configurable_and_validated() -> None:
     assert Mario1D(start=0.3).config() == {"start": 0.3}
     with pytest.raises(ValueError, match="start"):
         Mario1D(start=1.5)
+
+
+def test_integer_start_acts_as_the_float() -> None:
+    """`start=1` is stored, drawn and written to run folders as 1.0, as `float(start)` was."""
+    task = Mario1D(start=1)
+    assert type(task.params.start) is float and task.config() == {"start": 1.0}
+    assert task.initial_state(np.random.default_rng(0), 2).dtype == np.float64
+    assert Mario1DEnv(start=0.5).task.params == MarioParams(start=0.5)

@@ -3,11 +3,15 @@
 Each task writes its dynamics once, as array functions over N copies:
 ``initial_state(rng, n)``, ``observe(state)`` and ``step(state, action)``. Training steps
 thousands of copies at once through these; :class:`BatchedTaskEnv` runs a single copy of the
-very same functions, so the two forms agree transition by transition.
+very same functions, so the two forms agree transition by transition. The task class also
+declares its parameters (a frozen ``Params`` dataclass) and what figures, tables, defaults and
+Gymnasium need to know of it (see :class:`BatchedTask`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import re
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
@@ -36,20 +40,163 @@ class Transition:
 
 
 class BatchedTask(ABC):
-    """Dynamics of a task over arrays of N copies; subclasses fill in the class attributes."""
+    """Dynamics of a task over arrays of N copies, and everything other modules know of it.
+
+    A task is one class in one module of ``htspg.envs`` plus a call of
+    :func:`htspg.envs.register_task`; figures, tables, defaults, the CLI and Gymnasium read
+    what it declares here instead of keeping tables of their own. Class attributes:
+
+    Identity and Gymnasium:
+        name: the short name (CLI alias, run folders), e.g. ``"mario"``.
+        env_id: the Gymnasium id, e.g. ``"htspg/Mario1D-v0"``.
+        entry_point: the Gymnasium entry point ``"module:Class"`` of the task's Gymnasium face;
+            a string, so that registering does not import the module (MuJoCo for Hopper).
+        max_episode_steps: the episode limit Gymnasium truncates at.
+
+    Parameters:
+        Params: a frozen dataclass of the task's parameters (gymnax EnvParams style), each
+            field with its default, validated in ``__post_init__``; ``Task(**overrides)``
+            builds one, ``task.params`` holds it.
+        config_extras: constant entries that :meth:`config` adds to the parameters, e.g.
+            where the dynamics come from (default: none).
+
+    Spaces and dynamics (see :meth:`initial_state`, :meth:`observe`, :meth:`step`):
+        state_dim, observation_low, observation_high, action_low, action_high.
+
+    Outcomes:
+        event_reduce: per event name, how an episode's per-step indicators reduce to one
+            number ("any", "mean" or "sum"; see :class:`Transition`).
+        success_event: the event whose episode value is the task's success measure (SPEC §1).
+        trap_event: an event that is a spurious outcome, reported apart from success (figures
+            count the seeds mostly trapped there, tables add a column), or None (default).
+        trap_label: how figures and tables name the trap event's rate (required with one).
+
+    Reporting:
+        title: the task's name in figures and tables, e.g. ``"1D Mario"``.
+        success_label: the axis label of the success measure.
+        metrics: extra evaluation columns of ``progress.csv`` (``eval_*``) that a figure plots
+            in a metrics panel, column → axis label (default: none).
+        budget: environment steps per seed (all batches) a figure gives the task.
+        quick_factor: the fraction of ``budget`` a figure's ``--quick`` version gives it.
+        suite: the group of tasks a figure runs together (``"sparse-1d"``: the 1-D tasks the
+            SB3 peers join as well; ``"mujoco"``); ``""`` (default): no group.
+        renderable: ``htspg render`` can film it (needs a MuJoCo scene; default False).
+
+    Run defaults (before the user's own values):
+        defaults: the task's default run values for every algorithm (TrainConfig fields).
+        algorithm_defaults: per algorithm, values that replace ``defaults`` for that one.
+    """
 
     name: ClassVar[str]
     env_id: ClassVar[str]
+    entry_point: ClassVar[str]
+    max_episode_steps: ClassVar[int]
+    Params: ClassVar[type]
+    config_extras: ClassVar[dict[str, Any]] = {}
     state_dim: ClassVar[int]
     observation_low: ClassVar[tuple[float, ...]]
     observation_high: ClassVar[tuple[float, ...]]
     action_low: ClassVar[tuple[float, ...]]
     action_high: ClassVar[tuple[float, ...]]
-    max_episode_steps: ClassVar[int]
     #: per event name, how an episode's per-step indicators reduce to one number
     event_reduce: ClassVar[dict[str, Literal["any", "mean", "sum"]]]
     #: the event whose episode value is the task's success measure (SPEC §1)
     success_event: ClassVar[str]
+    trap_event: ClassVar[str | None] = None
+    trap_label: ClassVar[str] = ""
+    title: ClassVar[str]
+    success_label: ClassVar[str]
+    metrics: ClassVar[dict[str, str]] = {}
+    # the 1-D tasks' values: 10⁶ steps per seed, a quarter of them for --quick
+    budget: ClassVar[int] = 1_000_000
+    quick_factor: ClassVar[float] = 0.25
+    suite: ClassVar[str] = ""
+    renderable: ClassVar[bool] = False
+    defaults: ClassVar[dict[str, Any]] = {}
+    algorithm_defaults: ClassVar[dict[str, dict[str, Any]]] = {}
+
+    #: the task's parameters, an instance of ``Params`` (subclasses narrow the type)
+    params: Any
+
+    def __init__(self, params: Any = None, **overrides: Any) -> None:
+        self.params = self.make_params(params, **overrides)
+
+    @classmethod
+    def make_params(cls, params: Any = None, **overrides: Any) -> Any:
+        """``params`` (default: ``Params()``) with ``overrides`` replaced, validated.
+
+        An unknown keyword is a ValueError listing the task's parameter names; ``params`` of
+        another type (a positional parameter value, say) is a TypeError.
+        """
+        allowed = [f.name for f in dataclasses.fields(cls.Params)]
+        unknown = sorted(set(overrides) - set(allowed))
+        if unknown:
+            raise ValueError(
+                f"{cls.__name__} has no parameter {', '.join(unknown)}; "
+                f"allowed: {', '.join(allowed) or 'none'}"
+            )
+        if params is None:
+            return cls.Params(**overrides)
+        if not isinstance(params, cls.Params):
+            raise TypeError(
+                f"{cls.__name__} takes a {cls.Params.__name__} or its fields by keyword "
+                f"({', '.join(allowed)}), not {params!r}"
+            )
+        return dataclasses.replace(params, **overrides) if overrides else params
+
+    @classmethod
+    def check_declaration(cls) -> None:
+        """Check that the class declares what other modules read; ValueError naming the first
+        missing or inconsistent attribute. :func:`htspg.envs.register_task` calls this."""
+
+        def bad(message: str) -> ValueError:
+            return ValueError(f"task {cls.__name__}: {message}")
+
+        for attr in ("name", "env_id", "entry_point", "title", "success_label"):
+            value = getattr(cls, attr, None)
+            if not isinstance(value, str) or not value:
+                raise bad(f"{attr} must be a non-empty string, not {value!r}")
+        if not re.fullmatch(r"[\w.]+:[\w.]+", cls.entry_point):
+            raise bad(f"entry_point {cls.entry_point!r} must look like 'package.module:Class'")
+        params = getattr(cls, "Params", None)
+        if not (isinstance(params, type) and dataclasses.is_dataclass(params)):
+            raise bad(f"Params must be a dataclass, not {params!r}")
+        if not params.__dataclass_params__.frozen:  # type: ignore[attr-defined]
+            raise bad(f"Params {params.__name__} must be frozen (@dataclass(frozen=True))")
+        clash = {f.name for f in dataclasses.fields(params)} & set(cls.config_extras)
+        if clash:
+            raise bad(f"config_extras {sorted(clash)} repeat parameter names")
+        for attr in ("max_episode_steps", "state_dim", "budget"):
+            value = getattr(cls, attr, None)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise bad(f"{attr} must be an integer >= 1, not {value!r}")
+        if not 0 < cls.quick_factor <= 1:
+            raise bad(f"quick_factor {cls.quick_factor} must lie in (0, 1]")
+        reduce = getattr(cls, "event_reduce", None)
+        if not isinstance(reduce, dict) or not reduce:
+            raise bad(f"event_reduce must be a non-empty dict, not {reduce!r}")
+        odd = {k: v for k, v in reduce.items() if v not in ("any", "mean", "sum")}
+        if odd:
+            raise bad(f"event_reduce {odd} must map to 'any', 'mean' or 'sum'")
+        success = getattr(cls, "success_event", None)
+        if success not in reduce:
+            raise bad(f"success_event {success!r} must be one of event_reduce: {list(reduce)}")
+        if cls.trap_event is not None:
+            if cls.trap_event not in reduce or cls.trap_event == success:
+                raise bad(
+                    f"trap_event {cls.trap_event!r} must be one of event_reduce other than "
+                    f"the success event: {[e for e in reduce if e != success]}"
+                )
+            if not cls.trap_label:
+                raise bad(f"trap_event {cls.trap_event!r} needs a trap_label")
+        elif cls.trap_label:
+            raise bad(f"trap_label {cls.trap_label!r} without a trap_event")
+        columns = [c for c in cls.metrics if not c.startswith("eval_") or not cls.metrics[c]]
+        if columns:
+            raise bad(f"metrics {columns} must be progress columns 'eval_*' with axis labels")
+        for algo, values in cls.algorithm_defaults.items():
+            if not isinstance(values, dict):
+                raise bad(f"algorithm_defaults[{algo!r}] must be a dict, not {values!r}")
 
     @property
     def obs_dim(self) -> int:
@@ -80,16 +227,46 @@ class BatchedTask(ABC):
         """One transition of ``n`` copies; ``action`` is ``[n, act_dim]`` and is clipped here."""
 
     def config(self) -> dict[str, Any]:
-        """The task's parameters, for run folders."""
-        return {}
+        """The task's parameters and ``config_extras``, for run folders."""
+        return {**dataclasses.asdict(self.params), **self.config_extras}
+
+
+def float_field(params: Any, name: str) -> float:
+    """Store field ``name`` of a frozen ``Params`` instance as a float and return it.
+
+    For ``__post_init__``: an integer given for a real parameter must act (and be written to
+    run folders) exactly as the float does, as when the constructors called ``float()``.
+    """
+    value = getattr(params, name)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{type(params).__name__} {name}={value!r} must be a real number"
+        ) from None
+    object.__setattr__(params, name, number)  # frozen: the dataclass way to set in post-init
+    return number
 
 
 class BatchedTaskEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
-    """A Gymnasium environment running one copy of a :class:`BatchedTask`."""
+    """A Gymnasium environment running one copy of a :class:`BatchedTask`.
+
+    A task's Gymnasium face is a subclass naming the task in ``task_class``; its keyword
+    arguments are the task's parameters (``gymnasium.make(env_id, start=0.5)``), so the face
+    never repeats them.
+    """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    #: the task a subclass runs, built from the keyword arguments
+    task_class: ClassVar[type[BatchedTask]]
 
-    def __init__(self, task: BatchedTask) -> None:
+    def __init__(self, task: BatchedTask | None = None, **params: Any) -> None:
+        if task is None:
+            task = self.task_class(**params)
+        elif not isinstance(task, BatchedTask):
+            raise TypeError(f"{type(self).__name__} takes its task's parameters by keyword")
+        elif params:
+            raise TypeError(f"pass either a task or its parameters, not both: {sorted(params)}")
         self.task = task
         self.observation_space = gym.spaces.Box(
             np.asarray(task.observation_low, np.float32),

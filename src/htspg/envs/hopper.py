@@ -17,16 +17,31 @@ MuJoCo is imported when a task is built, not when this module is imported.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, Transition
+from htspg.envs.base import Array, BatchedTask, Transition, float_field
 
 #: the sparse reward pays on every step whose torso x exceeds the initial x by more than this
 SPARSE_THRESHOLD = 2.0
 OBS_DIM = 11
 ACT_DIM = 3
+
+
+@dataclass(frozen=True)
+class SparseHopperParams:
+    """The parameters of :class:`SparseHopper` (and of its Gymnasium face)."""
+
+    threshold: float = SPARSE_THRESHOLD
+    """A step pays 1 when the torso x is more than this past its initial x; finite."""
+
+    def __post_init__(self) -> None:
+        threshold = float_field(self, "threshold")
+        if not math.isfinite(threshold):
+            raise ValueError(f"threshold {threshold} must be finite")
 
 
 def _state_spec() -> int:
@@ -56,6 +71,11 @@ class SparseHopper(BatchedTask):
 
     name = "hopper"
     env_id = "htspg/SparseHopper-v0"
+    # the Gymnasium face is Hopper-v5 itself (a MuJoCo env), not a BatchedTaskEnv
+    entry_point = "htspg.envs.hopper_env:SparseHopperEnv"
+    Params = SparseHopperParams
+    params: SparseHopperParams
+    config_extras = {"dynamics": "gymnasium Hopper-v5"}
     state_dim = 19  # time 1, qpos 6, qvel 6, act 0, qacc_warmstart 6 (a test checks it)
     observation_low = (-np.inf,) * OBS_DIM
     observation_high = (np.inf,) * OBS_DIM
@@ -64,16 +84,40 @@ class SparseHopper(BatchedTask):
     max_episode_steps = 1000
     event_reduce = {"reached": "any", "forward_distance": "sum", "dense_reward": "sum"}
     success_event = "reached"
+    title = "Sparse Hopper"
+    success_label = "success rate (got 2.0 past the start)"
+    # the evaluation columns Hopper's figures plot in their metrics panel (plot_metric_curves)
+    metrics = {
+        "eval_mean_return": "sparse return (steps with x − x_init > 2)",
+        "eval_dense_reward_rate": "dense return (Hopper-v5 reward)",
+        "eval_episode_length": "steps survived per episode",
+        "eval_forward_distance_rate": "forward distance (final x − initial x)",
+    }
+    suite = "mujoco"
+    # environment steps per seed (all batches), the same for every entry of a panel
+    budget = 1_000_000
+    # a tenth of the budget keeps a --quick Hopper figure within 10 minutes
+    quick_factor = 0.1
+    # htspg render films a MuJoCo scene
+    renderable = True
+    # An MLP 64-64 location (SPEC §2); TRPO and LOGO as in LOGO's code: a learned
+    # state-independent log-scale starting at σ = 1, and up to 20 000 steps an iteration
+    # (20 episodes of at most 1000 steps).
+    defaults = {"location": "mlp"}
+    algorithm_defaults = {
+        "trpo": {"learn_sigma": True, "sigma": 1.0, "batch_size": 20},
+        "logo": {"learn_sigma": True, "sigma": 1.0, "batch_size": 20},
+    }
 
-    def __init__(self, threshold: float = SPARSE_THRESHOLD) -> None:
+    def __init__(self, params: SparseHopperParams | None = None, **overrides: Any) -> None:
+        super().__init__(params, **overrides)  # bad parameters fail before MuJoCo loads
         import mujoco
 
         from htspg.envs.hopper_env import SparseHopperEnv
 
-        self.threshold = float(threshold)
         self._mujoco = mujoco
         # One Hopper-v5 env lends its model, data and parameters; it is never stepped itself.
-        self.env = SparseHopperEnv(threshold)
+        self.env = SparseHopperEnv(self.params.threshold)
         self._spec = _state_spec()
         model = self.env.model
         if mujoco.mj_stateSize(model, self._spec) != self.state_dim:
@@ -126,7 +170,7 @@ class SparseHopper(BatchedTask):
             + healthy * env._healthy_reward
             - env._ctrl_cost_weight * np.sum(np.square(action), axis=1)
         )
-        reached = (x_after - self._x_init > self.threshold).astype(np.float64)
+        reached = (x_after - self._x_init > self.params.threshold).astype(np.float64)
         terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(state), bool)
         events = {
             "reached": reached,
@@ -150,7 +194,3 @@ class SparseHopper(BatchedTask):
             & (a_lo < angle)
             & (angle < a_hi)
         )
-
-    def config(self) -> dict[str, Any]:
-        """The task's parameters."""
-        return {"threshold": self.threshold, "dynamics": "gymnasium Hopper-v5"}

@@ -13,7 +13,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from numpy.typing import NDArray
 
-from htspg.envs.hopper import SPARSE_THRESHOLD
+from htspg.envs.hopper import SPARSE_THRESHOLD, SparseHopperParams
 
 
 class SparseHopperEnv(HopperEnv):
@@ -32,11 +32,12 @@ class SparseHopperEnv(HopperEnv):
     """
 
     def __init__(self, threshold: float = SPARSE_THRESHOLD, **kwargs: Any) -> None:
-        if not np.isfinite(threshold):
-            raise ValueError(f"threshold {threshold} must be finite")
+        # the task's parameters are validated once, by SparseHopperParams; the other kwargs
+        # are Hopper-v5's own (render_mode, width, camera_name, ...)
+        params = SparseHopperParams(threshold=threshold)
         super().__init__(**kwargs)
         utils.EzPickle.__init__(self, threshold, **kwargs)
-        self.threshold = float(threshold)
+        self.threshold = params.threshold
 
     def step(
         self, action: NDArray[np.float64]

@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition
+from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
+
+
+@dataclass(frozen=True)
+class MarioParams:
+    """The parameters of :class:`Mario1D`."""
+
+    start: float = 0.9
+    """Where every episode starts, in [0, 1] (the paper's s0 = 0.9)."""
+
+    def __post_init__(self) -> None:
+        start = float_field(self, "start")
+        if not 0.0 <= start <= 1.0:
+            raise ValueError(f"Mario start {start} must lie in [0, 1]")
 
 
 class Mario1D(BatchedTask):
@@ -14,6 +27,9 @@ class Mario1D(BatchedTask):
 
     name = "mario"
     env_id = "htspg/Mario1D-v0"
+    entry_point = "htspg.envs.mario:Mario1DEnv"
+    Params = MarioParams
+    params: MarioParams
     state_dim = 1
     observation_low = (0.0,)
     observation_high = (1.0,)
@@ -22,15 +38,17 @@ class Mario1D(BatchedTask):
     max_episode_steps = 200
     event_reduce = {"coin": "any"}
     success_event = "coin"
-
-    def __init__(self, start: float = 0.9) -> None:
-        if not 0.0 <= start <= 1.0:
-            raise ValueError(f"Mario start {start} must lie in [0, 1]")
-        self.start = float(start)
+    title = "1D Mario"
+    success_label = "success rate (coin collected)"
+    # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
+    suite = "sparse-1d"
+    # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
+    # too (SPEC §4); the step size was tuned on seeds 100–104, never on the reported 0–9
+    defaults = {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
         """Every episode starts at ``start`` (deterministic, as in the paper)."""
-        return np.full((n, 1), self.start)
+        return np.full((n, 1), self.params.start)
 
     def step(self, state: Array, action: Array) -> Transition:
         """Move by the clipped action; the coin pays 1 when the move would cross 0."""
@@ -41,13 +59,8 @@ class Mario1D(BatchedTask):
         terminated = next_state[:, 0] == 0.0
         return Transition(next_state, reward, terminated, {"coin": reward})
 
-    def config(self) -> dict[str, Any]:
-        """The task's parameters."""
-        return {"start": self.start}
-
 
 class Mario1DEnv(BatchedTaskEnv):
-    """Gymnasium face of :class:`Mario1D` (``htspg/Mario1D-v0``)."""
+    """Gymnasium face of :class:`Mario1D` (``htspg/Mario1D-v0``); kwargs are its parameters."""
 
-    def __init__(self, start: float = 0.9) -> None:
-        super().__init__(Mario1D(start=start))
+    task_class = Mario1D

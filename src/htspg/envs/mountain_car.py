@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition
+from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
 
 NEAR_GOAL_HEIGHT = 5.481
 FAR_GOAL_HEIGHT = 124.0
@@ -16,6 +16,29 @@ GOAL_TOLERANCE = 0.001
 def height(s: Array) -> Array:
     """The hill profile f(s) = -s³ + 4s² - 4."""
     return -(s**3) + 4.0 * s**2 - 4.0
+
+
+@dataclass(frozen=True)
+class PathologicalMountainCarParams:
+    """The parameters of :class:`PathologicalMountainCar`."""
+
+    start: float = 1.5
+    """Where every episode starts, in [-4, 3.709] (1.5: on the slope up to the 10 goal)."""
+    action_bound: float = 20.0
+    """Actions (velocities) are clipped to ±action_bound; > 0."""
+    action_cost: float = 0.001
+    """Every step pays -action_cost · a² on the clipped action a; >= 0."""
+
+    def __post_init__(self) -> None:
+        start = float_field(self, "start")
+        action_bound = float_field(self, "action_bound")
+        action_cost = float_field(self, "action_cost")
+        if not -4.0 <= start <= 3.709:
+            raise ValueError(f"PMC start {start} must lie in [-4, 3.709]")
+        if action_bound <= 0:
+            raise ValueError(f"PMC action_bound {action_bound} must be > 0")
+        if action_cost < 0:
+            raise ValueError(f"PMC action_cost {action_cost} must be >= 0")
 
 
 class PathologicalMountainCar(BatchedTask):
@@ -28,39 +51,39 @@ class PathologicalMountainCar(BatchedTask):
 
     name = "pmc"
     env_id = "htspg/PathologicalMountainCar-v0"
+    entry_point = "htspg.envs.mountain_car:PathologicalMountainCarEnv"
+    Params = PathologicalMountainCarParams
+    params: PathologicalMountainCarParams
     state_dim = 1
     observation_low = (-4.0,)
     observation_high = (3.709,)
     max_episode_steps = 500
     event_reduce = {"far_goal": "any", "near_goal": "any"}
     success_event = "far_goal"
-
-    def __init__(
-        self, start: float = 1.5, action_bound: float = 20.0, action_cost: float = 0.001
-    ) -> None:
-        if not -4.0 <= start <= 3.709:
-            raise ValueError(f"PMC start {start} must lie in [-4, 3.709]")
-        if action_bound <= 0:
-            raise ValueError(f"PMC action_bound {action_bound} must be > 0")
-        if action_cost < 0:
-            raise ValueError(f"PMC action_cost {action_cost} must be >= 0")
-        self.start = float(start)
-        self.action_bound = float(action_bound)
-        self.action_cost = float(action_cost)
+    # the 10 goal near the start is the spurious optimum: reported apart, as "trapped"
+    trap_event = "near_goal"
+    trap_label = "trapped rate (10 goal)"
+    title = "Pathological Mountain Car"
+    success_label = "success rate (far goal, 500)"
+    # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
+    suite = "sparse-1d"
+    # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
+    # too (SPEC §4); the step size was tuned on seeds 100–104, never on the reported 0–9
+    defaults = {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}
 
     @property
     def action_low(self) -> tuple[float, ...]:  # type: ignore[override]
         """Lower action bound, ``-action_bound``."""
-        return (-self.action_bound,)
+        return (-self.params.action_bound,)
 
     @property
     def action_high(self) -> tuple[float, ...]:  # type: ignore[override]
         """Upper action bound, ``action_bound``."""
-        return (self.action_bound,)
+        return (self.params.action_bound,)
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
         """Every episode starts at ``start``."""
-        return np.full((n, 1), self.start)
+        return np.full((n, 1), self.params.start)
 
     def step(self, state: Array, action: Array) -> Transition:
         """Move at the clipped velocity; pay the goal reached, minus the energy cost."""
@@ -69,23 +92,12 @@ class PathologicalMountainCar(BatchedTask):
         f = height(next_state[:, 0])
         near = np.abs(f - NEAR_GOAL_HEIGHT) < GOAL_TOLERANCE
         far = ~near & (np.abs(f - FAR_GOAL_HEIGHT) < GOAL_TOLERANCE)
-        reward = 10.0 * near + 500.0 * far - self.action_cost * a[:, 0] ** 2
+        reward = 10.0 * near + 500.0 * far - self.params.action_cost * a[:, 0] ** 2
         events = {"far_goal": far.astype(np.float64), "near_goal": near.astype(np.float64)}
         return Transition(next_state, reward, near | far, events)
 
-    def config(self) -> dict[str, Any]:
-        """The task's parameters."""
-        return {
-            "start": self.start,
-            "action_bound": self.action_bound,
-            "action_cost": self.action_cost,
-        }
-
 
 class PathologicalMountainCarEnv(BatchedTaskEnv):
-    """Gymnasium face of :class:`PathologicalMountainCar`."""
+    """Gymnasium face of :class:`PathologicalMountainCar`; kwargs are its parameters."""
 
-    def __init__(
-        self, start: float = 1.5, action_bound: float = 20.0, action_cost: float = 0.001
-    ) -> None:
-        super().__init__(PathologicalMountainCar(start, action_bound, action_cost))
+    task_class = PathologicalMountainCar

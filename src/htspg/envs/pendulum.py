@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition
+from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
 
 MAX_SPEED = 8.0
 MAX_TORQUE = 2.0
@@ -20,6 +20,26 @@ def angle_normalize(theta: Array) -> Array:
     return ((theta + np.pi) % (2 * np.pi)) - np.pi
 
 
+@dataclass(frozen=True)
+class SparsePendulumParams:
+    """The parameters of :class:`SparsePendulum`."""
+
+    g: float = 10.0
+    """Gravity, as Pendulum-v1's ``g`` (default 10.0)."""
+    angle_limit_deg: float = 2.0
+    """A step pays 1 when the angle before it is within this many degrees of upright; > 0."""
+    max_speed_reward: float | None = None
+    """If set, a paying step also needs |θ̇| at most this; None: no speed condition."""
+
+    def __post_init__(self) -> None:
+        float_field(self, "g")
+        angle_limit_deg = float_field(self, "angle_limit_deg")
+        if self.max_speed_reward is not None:
+            float_field(self, "max_speed_reward")
+        if angle_limit_deg <= 0:
+            raise ValueError(f"angle_limit_deg {angle_limit_deg} must be > 0")
+
+
 class SparsePendulum(BatchedTask):
     """State (θ, θ̇) with θ = 0 upright; observation [cos θ, sin θ, θ̇]; never terminates.
 
@@ -30,6 +50,9 @@ class SparsePendulum(BatchedTask):
 
     name = "pendulum"
     env_id = "htspg/SparsePendulum-v0"
+    entry_point = "htspg.envs.pendulum:SparsePendulumEnv"
+    Params = SparsePendulumParams
+    params: SparsePendulumParams
     state_dim = 2
     observation_low = (-1.0, -1.0, -MAX_SPEED)
     observation_high = (1.0, 1.0, MAX_SPEED)
@@ -38,15 +61,13 @@ class SparsePendulum(BatchedTask):
     max_episode_steps = 200
     event_reduce = {"upright": "mean"}
     success_event = "upright"
-
-    def __init__(
-        self, g: float = 10.0, angle_limit_deg: float = 2.0, max_speed_reward: float | None = None
-    ) -> None:
-        if angle_limit_deg <= 0:
-            raise ValueError(f"angle_limit_deg {angle_limit_deg} must be > 0")
-        self.g = float(g)
-        self.angle_limit_deg = float(angle_limit_deg)
-        self.max_speed_reward = None if max_speed_reward is None else float(max_speed_reward)
+    title = "Sparse Pendulum"
+    success_label = "fraction of steps upright (±2°)"
+    # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
+    suite = "sparse-1d"
+    # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
+    # too (SPEC §4); the step size was tuned on seeds 100–104, never on the reported 0–9
+    defaults = {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"}
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
         """θ ~ U(-π, π), θ̇ ~ U(-1, 1): the same draw as Pendulum-v1's reset."""
@@ -60,13 +81,14 @@ class SparsePendulum(BatchedTask):
 
     def step(self, state: Array, action: Array) -> Transition:
         """Pendulum-v1's semi-implicit Euler step; the reward looks at the angle before it."""
+        p = self.params
         th, thdot = state[:, 0], state[:, 1]
         u = self.clip_action(action)[:, 0]
-        upright = np.abs(angle_normalize(th)) <= np.deg2rad(self.angle_limit_deg)
-        if self.max_speed_reward is not None:
-            upright &= np.abs(thdot) <= self.max_speed_reward
+        upright = np.abs(angle_normalize(th)) <= np.deg2rad(p.angle_limit_deg)
+        if p.max_speed_reward is not None:
+            upright &= np.abs(thdot) <= p.max_speed_reward
         new_thdot = (
-            thdot + (3 * self.g / (2 * LENGTH) * np.sin(th) + 3.0 / (MASS * LENGTH**2) * u) * DT
+            thdot + (3 * p.g / (2 * LENGTH) * np.sin(th) + 3.0 / (MASS * LENGTH**2) * u) * DT
         )
         new_thdot = np.clip(new_thdot, -MAX_SPEED, MAX_SPEED)
         new_th = th + new_thdot * DT
@@ -76,19 +98,8 @@ class SparsePendulum(BatchedTask):
             np.stack([new_th, new_thdot], axis=1), reward, terminated, {"upright": reward}
         )
 
-    def config(self) -> dict[str, Any]:
-        """The task's parameters."""
-        return {
-            "g": self.g,
-            "angle_limit_deg": self.angle_limit_deg,
-            "max_speed_reward": self.max_speed_reward,
-        }
-
 
 class SparsePendulumEnv(BatchedTaskEnv):
-    """Gymnasium face of :class:`SparsePendulum`."""
+    """Gymnasium face of :class:`SparsePendulum`; kwargs are its parameters."""
 
-    def __init__(
-        self, g: float = 10.0, angle_limit_deg: float = 2.0, max_speed_reward: float | None = None
-    ) -> None:
-        super().__init__(SparsePendulum(g, angle_limit_deg, max_speed_reward))
+    task_class = SparsePendulum
