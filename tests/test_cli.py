@@ -102,7 +102,7 @@ def test_console_script_bad_input_is_one_line(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and "--batch-size" in proc.stderr
+    assert proc.stderr.count("\n") == 1 and "batch_size=0" in proc.stderr
 
 
 @pytest.mark.parametrize(
@@ -111,8 +111,10 @@ def test_console_script_bad_input_is_one_line(tmp_path: Path) -> None:
         (["--env", "nope"], ["'nope'", "mario", "pmc"]),
         (["--algo", "nope"], ["'nope'", "htspg", "rpg"]),
         (["--policy", "nope"], ["'nope'", "cauchy", "gaussian"]),
-        (["--batch-size", "-3"], ["--batch-size", "-3", ">= 1"]),
-        (["--batch-size", "0"], ["--batch-size", "0 must be", ">= 1"]),
+        (["--batch-size", "-3"], ["batch_size=-3", ">= 1"]),
+        (["--batch-size", "0"], ["batch_size=0 must be", ">= 1"]),
+        (["--alpha", "0.5"], ["alpha is a parameter of storm-pg", "not of htspg"]),
+        (["--independent-batches", "--algo", "rpg"], ["independent_batches", "htspg"]),
         (["--batch-size", "two"], ["--batch-size", "'two'", "integer"]),
         (["--gamma", "1.5"], ["gamma=1.5", "(0, 1)"]),
         (["--sigma", "0"], ["sigma=0.0", "> 0"]),

@@ -27,12 +27,17 @@ def test_train_takes_the_demonstration_and_batch_flags(
     argv = ["train", "--env", "hopper", "--policy", "cauchy", *TINY, "--out", str(tmp_path)]
     assert main([*argv, "--bc-warm-start", "--bc-steps", "5", "--guidance", "0.2", "--json"]) == 0
     config = json.loads(capsys.readouterr().out)["config"]
-    assert (config["bc_warm_start"], config["bc_steps"], config["guidance"]) == (True, 5, 0.2)
+    assert (config["bc_warm_start"], config["bc_steps"], config["algo_params"]["guidance"]) == (
+        True,
+        5,
+        0.2,
+    )
     logo = ["train", "--env", "hopper", "--algo", "logo", "--policy", "gaussian", *TINY]
     logo += ["--max-kl", "0.02", "--delta0", "0.005", "--min-batch-steps", "30"]
     assert main([*logo, "--out", str(tmp_path), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert (result["config"]["max_kl"], result["config"]["delta0"]) == (0.02, 0.005)
+    params = result["config"]["algo_params"]
+    assert (params["max_kl"], params["delta0"]) == (0.02, 0.005)
     assert result["seeds"][0]["env_steps"] >= 30
 
 
@@ -40,7 +45,7 @@ def test_guidance_with_logo_is_one_line(capsys: pytest.CaptureFixture[str]) -> N
     """The guidance term is HT-SPG's; asking LOGO for it is a one-line error."""
     argv = ["train", "--env", "hopper", "--algo", "logo", "--guidance", "0.1", *TINY]
     assert main(argv) == 2
-    assert "guidance applies to algo htspg" in capsys.readouterr().err
+    assert "guidance is a parameter of htspg, not of logo" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(

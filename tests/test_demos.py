@@ -1,4 +1,4 @@
-"""Demonstrations (SPEC §5): the file format, recording, and the `demos` commands."""
+"""Demonstrations (SPEC §5): the file format, recording, and the `demonstrations` commands."""
 
 from __future__ import annotations
 
@@ -10,14 +10,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from htspg.demos import (
-    DEFAULT_PATH,
-    Demonstrations,
-    add_demos_parser,
-    describe,
-    record,
-    run_demos_command,
-)
+from htspg.cli import build_parser, main
+from htspg.demos import DEFAULT_PATH, Demonstrations, describe, record
 from htspg.errors import HtspgError
 
 
@@ -88,28 +82,26 @@ def test_record_keeps_every_step_of_each_episode() -> None:
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="htspg")
-    add_demos_parser(parser.add_subparsers(dest="command", required=True))
-    return parser.parse_args(argv)
+    return build_parser().parse_args(argv)
 
 
 def test_demos_show_prints_episodes_and_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """`htspg demos show FILE` describes the file; `--json` prints one JSON object."""
+    """`htspg demonstrations show FILE` describes the file; `--json` prints one JSON object."""
     path = tmp_path / "d.npz"
     _synthetic().save(path)
-    assert run_demos_command(_parse(["demos", "show", str(path)])) == 0
+    assert main(["demonstrations", "show", str(path)]) == 0
     text = capsys.readouterr().out
     assert "2 episodes, 7 steps" in text and "htspg demos make --seed 0" in text
-    assert run_demos_command(_parse(["demos", "show", str(path), "--json"])) == 0
+    assert main(["demonstrations", "show", str(path), "--json"]) == 0
     obj = json.loads(capsys.readouterr().out)
     assert obj["episodes"] == 2 and obj["provenance"]["seed"] == 0
 
 
 def test_demos_make_arguments_default_to_the_shipped_file() -> None:
-    """`demos make` writes the packaged file unless told otherwise."""
-    args = _parse(["demos", "make"])
+    """`demonstrations make` writes the packaged file unless told otherwise."""
+    args = _parse(["demonstrations", "make"])
     assert Path(args.out) == DEFAULT_PATH
     assert (args.seed, args.episodes, args.target_return) == (0, 5, 1300.0)
     assert "episode 0" in describe(_synthetic())

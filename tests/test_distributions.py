@@ -18,8 +18,8 @@ ALL_NAMES = ["gaussian", "cauchy", "laplace", "student-t", "logistic", "gen-gaus
 CASES: list[tuple[str, dict[str, float]]] = [(name, {}) for name in ALL_NAMES] + [
     ("student-t", {"nu": 1.5}),
     ("student-t", {"nu": 5.0}),
-    ("gen-gaussian", {"beta": 0.8}),
-    ("gen-gaussian", {"beta": 1.5}),
+    ("gen-gaussian", {"shape": 0.8}),
+    ("gen-gaussian", {"shape": 1.5}),
 ]
 HEAVY = {"cauchy", "student-t"}
 CASE_IDS = [name + "".join(f"-{k}={v}" for k, v in p.items()) for name, p in CASES]
@@ -44,7 +44,7 @@ def test_family_names_are_the_spec_ones() -> None:
     """The registry holds exactly the families of SPEC §2, in order."""
     assert family_names() == ALL_NAMES
     assert make_family("student-t").params == {"nu": 2.0}
-    assert make_family("gen-gaussian", beta=0.8).params == {"beta": 0.8}
+    assert make_family("gen-gaussian", shape=0.8).params == {"shape": 0.8}
     assert {n for n in ALL_NAMES if make_family(n).heavy_tailed} == HEAVY
 
 
@@ -178,7 +178,7 @@ def test_unknown_family_names_the_allowed_ones() -> None:
 
 @pytest.mark.parametrize(
     ("name", "params"),
-    [("gaussian", {"nu": 2.0}), ("student-t", {"nu": 0.0}), ("gen-gaussian", {"beta": -1.0})],
+    [("gaussian", {"nu": 2.0}), ("student-t", {"nu": 0.0}), ("gen-gaussian", {"shape": -1.0})],
 )
 def test_bad_parameters_raise(name: str, params: dict[str, float]) -> None:
     """Unknown or invalid shape parameters are user-facing errors."""

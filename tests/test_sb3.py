@@ -34,7 +34,7 @@ from htspg.sb3 import HeavyTailedDistribution, HeavyTailedPolicy
 CASES: list[tuple[str, dict[str, float]]] = [(name, {}) for name in family_names()] + [
     ("student-t", {"nu": 1.5}),
     ("student-t", {"nu": 5.0}),
-    ("gen-gaussian", {"beta": 0.8}),
+    ("gen-gaussian", {"shape": 0.8}),
 ]
 CASE_IDS = [name + "".join(f"-{k}={v}" for k, v in p.items()) for name, p in CASES]
 LOCS = [0.5, -2.0, 0.0]

@@ -9,12 +9,12 @@ each step keeps the sparse reward, the dense reward and the torso's x.
 
 The file is a small ``.npz`` (observations, actions, rewards, episode lengths) with its
 provenance — the command that made it, the seed, the returns, the package versions — inside
-and beside it as ``.json``. ``htspg demonstrations make`` writes it, ``htspg demonstrations show`` reads it.
+and beside it as ``.json``. ``htspg demonstrations make`` writes it, ``htspg demonstrations
+show`` reads it.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time

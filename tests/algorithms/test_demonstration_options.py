@@ -14,6 +14,7 @@ from htspg.distributions import make_family
 from htspg.envs.base import Array, Transition
 from htspg.errors import HtspgError
 from htspg.experiments.config import make_config
+from htspg.guidance import Guidance, GuidanceSettings
 from htspg.imitation import behaviour_clone, demo_log_likelihood
 from htspg.policies import MLPLocation, Policy
 
@@ -39,13 +40,11 @@ class SilentReach(DenseReach):
         return Transition(tr.next_state, np.zeros(len(state)), tr.terminated, tr.events)
 
 
-def _demos_file(tmp_path: Path) -> Path:
+def _reach_demonstrations() -> Demonstrations:
     rng = np.random.default_rng(0)
     obs = rng.uniform(-1, 1, size=(400, 2))
     zeros = np.zeros(400)
-    path = tmp_path / "reach_demos.npz"
-    Demonstrations(obs, -0.8 * obs, zeros, zeros, zeros, np.array([200, 200])).save(path)
-    return path
+    return Demonstrations(obs, -0.8 * obs, zeros, zeros, zeros, np.array([200, 200]))
 
 
 def _policy(task: DenseReach, learn_scale: bool = True) -> Policy:
@@ -55,7 +54,8 @@ def _policy(task: DenseReach, learn_scale: bool = True) -> Policy:
 
 
 def _sampler(task: DenseReach, policy: Policy, seeds: tuple[int, ...]) -> Sampler:
-    return Sampler(task, policy, [np.random.default_rng(s) for s in seeds], 4, 0.99)
+    rngs = [np.random.default_rng(s) for s in seeds]
+    return Sampler(task, policy, rngs, 4, 0.99, _reach_demonstrations())
 
 
 def _theta0(policy: Policy, seeds: tuple[int, ...]) -> Array:
@@ -85,10 +85,9 @@ def test_step_based_seed_alone_equals_seed_in_a_group(tmp_path: Path) -> None:
     though the seeds draw different numbers of trajectories."""
     task = EndingReach()
     policy = _policy(task)
-    demos = str(_demos_file(tmp_path))
 
     def run(seeds: tuple[int, ...]) -> tuple[dict, list]:
-        algo = LOGO(demos=demos, value_hidden=(8,), discriminator_hidden=(8,), min_batch_steps=250)
+        algo = LOGO(value_hidden=(8,), discriminator_hidden=(8,), min_batch_steps=250)
         state, sampler, counts = algo.initial_state(_theta0(policy, seeds)), None, []
         sampler = _sampler(task, policy, seeds)
         for _ in range(2):
@@ -123,7 +122,7 @@ def test_config_fields_reach_the_algorithms() -> None:
         ({"min_batch_steps": -5}, "min_batch_steps"),
         ({"bc_steps": -1}, "bc_steps"),
         ({"guidance": -0.1}, "guidance"),
-        ({"demos": "no/such/file.npz"}, "does not exist"),
+        ({"demonstrations": "no/such/file.npz"}, "does not exist"),
     ],
 )
 def test_bad_values_are_refused(overrides: dict, message: str) -> None:
@@ -134,7 +133,7 @@ def test_bad_values_are_refused(overrides: dict, message: str) -> None:
 
 def test_guidance_is_an_htspg_option() -> None:
     """The guidance term belongs to HT-SPG; LOGO has its own δ0."""
-    with pytest.raises(HtspgError, match="guidance applies to algo htspg"):
+    with pytest.raises(HtspgError, match="guidance is a parameter of htspg, not of logo"):
         make_config("hopper", "logo", "gaussian", guidance=0.1)
 
 
@@ -142,8 +141,12 @@ def test_guidance_is_an_htspg_option() -> None:
 
 
 def _htspg(tmp_path: Path, guidance: float) -> HTSPG:
-    algo = HTSPG(lr=1e-2, guidance=guidance, demos=str(_demos_file(tmp_path)))
-    algo._guide().discriminator_hidden = (8,)
+    """Guided HT-SPG with a small discriminator (its guidance built ahead, as the first
+    iteration would, but with 8 hidden units instead of LOGO's 128-128)."""
+    algo = HTSPG(lr=1e-2, guidance=guidance)
+    demos = _reach_demonstrations()
+    settings = GuidanceSettings(discriminator_hidden=(8,))
+    algo._guidance = Guidance(settings, DenseReach(), demos.obs, demos.action)
     return algo
 
 
@@ -201,7 +204,7 @@ def test_behaviour_cloning_fits_the_demonstrations(tmp_path: Path) -> None:
     to the demonstrator's, and is a deterministic function of θ0."""
     task = DenseReach()
     policy = _policy(task, learn_scale=False)
-    demos = Demonstrations.load(_demos_file(tmp_path))
+    demos = _reach_demonstrations()
     theta0 = _theta0(policy, (0,))[0]
     fitted = behaviour_clone(policy, theta0, demos, steps=300, lr=1e-2)
     assert demo_log_likelihood(policy, fitted, demos) > demo_log_likelihood(policy, theta0, demos)
@@ -214,8 +217,8 @@ def test_behaviour_cloning_fits_the_demonstrations(tmp_path: Path) -> None:
 def test_bc_warm_start_changes_the_initial_parameters(tmp_path: Path) -> None:
     """`train` with ``bc_warm_start`` starts Sparse Hopper's HT-SPG from the BC fit of the
     packaged demonstrations: the iteration-0 evaluation differs from a cold start's."""
-    from htspg.experiments.runner import train
     from htspg.experiments.store import read_progress
+    from htspg.experiments.training import train
 
     common = dict(
         iterations=1, batch_size=1, hidden=(8,), eval_every=1, eval_episodes=1,

@@ -1,4 +1,4 @@
-"""LOGO (SPEC §4): the δ schedule, the discriminator's data, and the two trust-region steps."""
+"""LOGO (docs/design.md §4): the discriminator's data and the two trust-region steps."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ import pytest
 import torch
 from dense_tasks import DenseReach
 
-from htspg.algorithms import LOGO, Sampler, delta_schedule, make_algorithm
-from htspg.algorithms.logo import initial_history
+from htspg.algorithms import LOGO, Sampler, make_algorithm
 from htspg.demos import Demonstrations
 from htspg.distributions import make_family
 from htspg.envs.base import Array, Transition
@@ -18,57 +17,10 @@ from htspg.errors import HtspgError
 from htspg.policies import MLPLocation, Policy
 from htspg.trust_region import mean_kl
 
-# --- δ schedule -------------------------------------------------------------------------
-
-
-def test_history_starts_as_logos_deque() -> None:
-    """``deque([0], maxlen=10)``: a zero, then empty slots."""
-    history = initial_history(10)
-    assert history[0] == 0.0 and np.isnan(history[1:]).all()
-
-
-def test_no_decay_during_warmup() -> None:
-    """Up to iteration K_δ = 50, δ stays δ0 however the returns improve."""
-    delta, history = 0.01, initial_history(10)
-    for k in range(51):
-        delta, history = delta_schedule(delta, history, k, float(k + 1))
-        assert delta == 0.01
-
-
-def test_decay_when_the_return_beats_the_recent_mean() -> None:
-    """After warm-up, δ ← 0.95 δ when this return exceeds the mean of the last ten, else it
-    stays."""
-    history = np.arange(10, dtype=np.float64)  # mean 4.5
-    delta, after = delta_schedule(0.01, history, 51, 5.0)
-    assert delta == pytest.approx(0.0095)
-    np.testing.assert_array_equal(after, [*range(1, 10), 5.0])  # oldest out, newest in
-    delta, _ = delta_schedule(0.01, history, 51, 4.5)
-    assert delta == 0.01
-    delta, _ = delta_schedule(0.01, history, 51, 4.0)
-    assert delta == 0.01
-
-
-def test_history_mean_ignores_empty_slots_but_counts_the_initial_zero() -> None:
-    """With history [0, 2, NaN…] the mean is 1: a return of 1.5 decays δ."""
-    history = initial_history(10)
-    history[1] = 2.0
-    delta, after = delta_schedule(0.01, history, 60, 1.5)
-    assert delta == pytest.approx(0.0095)
-    np.testing.assert_array_equal(after[:3], [0.0, 2.0, 1.5])
-
-
-def test_decay_stops_at_the_floor() -> None:
-    """δ never falls below 5e-7; LOGO's guidance step stops once δ ≤ 6e-7."""
-    delta, history = 6e-7, np.zeros(10)
-    for k in range(51, 60):
-        delta, history = delta_schedule(delta, history, k, 1e9)
-    assert delta == 5e-7
-    assert LOGO().delta_off == 6e-7 and delta <= LOGO().delta_off
-
 
 def test_defaults_are_logos_hopper_settings() -> None:
     """δ0 0.01, K_δ 50, decay 0.95, window 10, D 128-128 at Adam 3e-4, max KL 0.01."""
-    algo = make_algorithm("logo", gamma=0.99)
+    algo = make_algorithm("logo")
     assert isinstance(algo, LOGO)
     assert (algo.delta0, algo.warmup, algo.decay, algo.window) == (0.01, 50, 0.95, 10)
     assert (algo.discriminator_hidden, algo.discriminator_lr, algo.max_kl) == (
@@ -90,17 +42,14 @@ class SilentReach(DenseReach):
         return Transition(tr.next_state, np.zeros(len(state)), tr.terminated, tr.events)
 
 
-def _demos_file(tmp_path: Path) -> Path:
+def _reach_demonstrations() -> Demonstrations:
     """Demonstrations of the reach task: head for the origin, ``a = −0.8 p`` (inside the
     action bounds, so that clipping cannot make two different policies look alike)."""
     rng = np.random.default_rng(0)
     obs = rng.uniform(-1, 1, size=(500, 2))
     action = -0.8 * obs
     zeros = np.zeros(500)
-    demos = Demonstrations(obs, action, zeros, zeros, zeros, np.array([250, 250]))
-    path = tmp_path / "reach_demos.npz"
-    demos.save(path)
-    return path
+    return Demonstrations(obs, action, zeros, zeros, zeros, np.array([250, 250]))
 
 
 def _setup(
@@ -110,9 +59,9 @@ def _setup(
     location = MLPLocation(task.obs_dim, task.act_dim, (16, 16))
     policy = Policy(make_family("cauchy"), location, 0.5, learn_scale=True)
     theta0 = np.stack([policy.initial_params(np.random.default_rng(50 + s)) for s in seeds])
-    sampler = Sampler(task, policy, [np.random.default_rng(s) for s in seeds], 4, 0.99)
+    rngs = [np.random.default_rng(s) for s in seeds]
+    sampler = Sampler(task, policy, rngs, 4, 0.99, _reach_demonstrations())
     algo = LOGO(
-        demos=str(_demos_file(tmp_path)),
         value_hidden=(16, 16),
         discriminator_hidden=(16, 16),
         **hyper,
@@ -154,14 +103,24 @@ def test_guidance_step_stays_within_delta(tmp_path: Path) -> None:
 
 
 def test_demonstrations_of_another_task_are_refused(tmp_path: Path) -> None:
-    """Demonstrations whose observation or action size differs from the task's are an error."""
-    algo, sampler, state = _setup(tmp_path, (0,))
+    """Demonstrations whose observation or action size differs from the task's are an error
+    naming the file, when the runner loads them."""
+    from htspg.experiments.runner import load_demonstrations
+
     zeros = np.zeros(4)
+    path = tmp_path / "hopper_like.npz"
     Demonstrations(np.zeros((4, 11)), np.zeros((4, 3)), zeros, zeros, zeros, np.array([4])).save(
-        tmp_path / "hopper_like.npz"
+        path
     )
-    algo.demos = str(tmp_path / "hopper_like.npz")
-    with pytest.raises(HtspgError, match="task dense-reach has 2 and 2"):
+    with pytest.raises(HtspgError, match=f"{path}.*task dense-reach has 2 and 2"):
+        load_demonstrations(str(path), DenseReach())
+
+
+def test_logo_without_demonstrations_is_an_error(tmp_path: Path) -> None:
+    """LOGO's sampler must carry demonstrations."""
+    algo, sampler, state = _setup(tmp_path, (0,))
+    sampler.demonstrations = None
+    with pytest.raises(HtspgError, match="LOGO needs demonstrations"):
         algo.iterate(state, sampler)
 
 
@@ -187,7 +146,7 @@ def test_guidance_alone_imitates_the_demonstrations(tmp_path: Path) -> None:
         tmp_path, (0, 1), SilentReach(), delta0=0.02, discriminator_lr=1e-2, max_kl=1e-12
     )
     sampler.batch_size = 8
-    demos = Demonstrations.load(algo.demos)
+    demos = _reach_demonstrations()
     rows = np.zeros(len(demos.obs), dtype=np.int64)
 
     def imitation_error(theta: np.ndarray) -> float:
@@ -205,8 +164,8 @@ def test_trains_on_sparse_hopper_with_the_shipped_demonstrations(tmp_path: Path)
     """`train` runs LOGO on Sparse Hopper with the packaged demonstrations and checkpoints
     the discriminator and the schedule."""
     from htspg.experiments.config import make_config
-    from htspg.experiments.runner import train
     from htspg.experiments.store import load_checkpoint
+    from htspg.experiments.training import train
 
     config = make_config(
         "hopper",

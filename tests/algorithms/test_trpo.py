@@ -40,11 +40,11 @@ def _run(algo: TRPO, sampler: Sampler, state: dict, iterations: int) -> tuple[di
 
 
 def test_registered_with_spec_defaults() -> None:
-    """`trpo` is registered; its defaults are SPEC §4's (γ 0.99, λ 0.95, CG 10, damping 0.01,
-    max KL 0.01)."""
-    algo = make_algorithm("trpo", gamma=0.99, lr=1e-3)
+    """`trpo` is registered; its defaults are docs/design.md §4's (λ 0.95, CG 10, damping 0.01,
+    max KL 0.01; γ is the run's, 0.99 by default)."""
+    algo = make_algorithm("trpo")
     assert isinstance(algo, TRPO)
-    assert (algo.gamma, algo.lam, algo.cg_iterations, algo.damping, algo.max_kl) == (
+    assert (0.99, algo.lam, algo.cg_iterations, algo.damping, algo.max_kl) == (
         0.99,
         0.95,
         10,

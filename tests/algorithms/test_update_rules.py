@@ -247,21 +247,41 @@ def test_rpg_iterations_are_pinned() -> None:
         np.testing.assert_allclose(stats.estimate_norm, stats.direction_norm)
 
 
-def test_make_algorithm_picks_its_hyperparameters() -> None:
-    """make_algorithm passes each algorithm only the hyperparameters it takes."""
-    hyper = {"lr": 0.3, "beta": 0.5, "independent_batches": True}
-    htspg = make_algorithm("htspg", **hyper)
+def test_make_algorithm_takes_its_own_hyperparameters_only() -> None:
+    """make_algorithm builds each algorithm from its own fields; another's is an error naming
+    what the algorithm takes."""
+    htspg = make_algorithm("htspg", {"lr": 0.3, "beta": 0.5, "independent_batches": True})
     assert isinstance(htspg, HTSPG) and (htspg.lr, htspg.beta, htspg.independent_batches) == (
         0.3,
         0.5,
         True,
     )
-    momentum = make_algorithm("momentum", **hyper)
+    momentum = make_algorithm("momentum", {"lr": 0.3, "beta": 0.5})
     assert isinstance(momentum, Momentum) and (momentum.lr, momentum.beta) == (0.3, 0.5)
-    rpg = make_algorithm("rpg", **hyper)
+    rpg = make_algorithm("rpg", {"lr": 0.3})
     assert isinstance(rpg, RPG) and rpg.lr == 0.3
+    with pytest.raises(HtspgError, match="rpg takes no parameter beta; allowed: lr"):
+        make_algorithm("rpg", {"lr": 0.3, "beta": 0.5})
     with pytest.raises(HtspgError, match="allowed: htspg, logo, momentum"):
-        make_algorithm("adam", lr=1.0)
+        make_algorithm("adam", {"lr": 1.0})
+
+
+@pytest.mark.parametrize(
+    ("algo", "values", "message"),
+    [
+        ("htspg", {"lr": 0.0}, "lr=0.0 must be a finite number > 0"),
+        ("htspg", {"beta": 1.5}, r"beta=1.5 must lie in \(0, 1\]"),
+        ("htspg", {"guidance": -1.0}, "guidance=-1.0 must be >= 0"),
+        ("storm-pg", {"alpha": 2.0}, r"alpha=2.0 must lie in \[0, 1\]"),
+        ("storm-pg", {"horizon": -1}, "horizon=-1 must be an integer >= 0"),
+        ("trpo", {"max_kl": 0.0}, "max_kl=0.0"),
+        ("logo", {"discriminator_hidden": (8, 0)}, "discriminator_hidden"),
+    ],
+)
+def test_each_algorithm_checks_its_own_values(algo: str, values: dict, message: str) -> None:
+    """Validation lives in the algorithm's class: one error naming the value."""
+    with pytest.raises(HtspgError, match=message):
+        make_algorithm(algo, values)
 
 
 def test_check_finite_names_the_bad_seeds() -> None:

@@ -20,7 +20,7 @@ import pytest
 from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
-from htspg.algorithms import ALGORITHMS, PEER_ALGORITHMS
+from htspg.distributions import family_names, family_params
 from htspg.envs import (
     ENV_IDS,
     TASKS,
@@ -35,7 +35,9 @@ from htspg.envs import (
 from htspg.envs.base import Array, float_field
 from htspg.errors import HtspgError
 from htspg.experiments.config import TrainConfig
-from htspg.experiments.runner import progress_columns
+from htspg.experiments.learners import learner_names, params_class
+from htspg.experiments.runfolder import progress_columns
+from htspg.params import params_of
 
 NAMES = list(TASKS)
 SEEDS = [0, 3]
@@ -72,9 +74,12 @@ def check_declaration(name: str) -> None:
     assert all(column.startswith("eval_") and label for column, label in cls.metrics.items())
     assert cls.budget >= 1 and 0 < cls.quick_factor <= 1
     assert isinstance(cls.suite, str) and isinstance(cls.renderable, bool)
+    # defaults name run-level fields or hyperparameters some algorithm or family takes
     known = {f.name for f in dataclasses.fields(TrainConfig)}
+    known |= {p.name for a in learner_names() for p in params_of(params_class(a))}
+    known |= {p.name for f in family_names() for p in family_params(f)}
     assert set(cls.defaults) <= known
-    assert set(cls.algorithm_defaults) <= {*ALGORITHMS, *PEER_ALGORITHMS}
+    assert set(cls.algorithm_defaults) <= set(learner_names())
     for values in cls.algorithm_defaults.values():
         assert set(values) <= known
     spec = gym.registry[cls.env_id]

@@ -20,11 +20,11 @@ from htspg.experiments.config import TrainConfig, make_config, parse_seeds
     ],
 )
 def test_defaults_depend_on_the_task(env: str, expected: dict[str, Any]) -> None:
-    """Each task has its documented scale, batch, budget and step size (SPEC §2, §4)."""
+    """Each task has its documented scale, batch, budget and step size (docs/design.md §2, §4)."""
     config = make_config(env, "htspg", "cauchy")
     for key, value in expected.items():
-        assert getattr(config, key) == value, key
-    assert (config.gamma, config.beta) == (0.99, 0.2)
+        assert config.get(key) == value, key
+    assert (config.gamma, config.get("beta")) == (0.99, 0.2)
     assert config.seeds == (0,)
 
 
@@ -38,7 +38,7 @@ def test_overrides_win_and_none_is_ignored() -> None:
     """A set value beats the task default; None (an unset CLI flag) falls back to it."""
     config = make_config("mario", "rpg", "gaussian", sigma=0.2, lr=None, batch_size=None)
     assert config.sigma == 0.2
-    assert config.lr == 1e-5 and config.batch_size == 16
+    assert config.get("lr") == 1e-5 and config.batch_size == 16
     config = make_config("mario", "htspg", "cauchy", seeds=[3, 1], hidden=[8, 4])
     assert config.seeds == (3, 1) and config.hidden == (8, 4)
 
@@ -102,7 +102,7 @@ def test_bad_values_are_named(overrides: dict[str, Any], message: str) -> None:
 
 def test_beta_one_is_allowed() -> None:
     """β = 1 (plain SGD on the estimate) lies in (0, 1]."""
-    assert make_config("mario", "htspg", "cauchy", beta=1.0).beta == 1.0
+    assert make_config("mario", "htspg", "cauchy", beta=1.0).get("beta") == 1.0
 
 
 def test_validate_checks_a_directly_built_config() -> None:
@@ -117,7 +117,8 @@ def test_fingerprint_ignores_seeds_and_budget_only() -> None:
     base = make_config("mario", "htspg", "cauchy", iterations=10)
     more = dataclasses.replace(base, iterations=20, seeds=(0, 1), checkpoint_every=3)
     assert more.fingerprint() == base.fingerprint()
-    assert dataclasses.replace(base, lr=2e-5).fingerprint() != base.fingerprint()
+    faster = make_config("mario", "htspg", "cauchy", iterations=10, lr=2e-5)
+    assert faster.fingerprint() != base.fingerprint()
     assert "seeds" not in base.fingerprint() and "iterations" not in base.fingerprint()
     as_json = base.to_json()
     assert as_json["seeds"] == [0] and as_json["hidden"] == [64, 64]
@@ -125,9 +126,32 @@ def test_fingerprint_ignores_seeds_and_budget_only() -> None:
 
 def test_family_params_by_family() -> None:
     """Student-t takes ν, the generalized Gaussian its shape, other families nothing."""
-    assert make_config("mario", "htspg", "student-t", nu=3.0).family_params() == {"nu": 3.0}
-    assert make_config("mario", "htspg", "gen-gaussian", shape=1.2).family_params() == {"beta": 1.2}
-    assert make_config("mario", "htspg", "cauchy").family_params() == {}
+    assert make_config("mario", "htspg", "student-t", nu=3.0).family_params == {"nu": 3.0}
+    assert make_config("mario", "htspg", "student-t").family_params == {"nu": 2.0}
+    assert make_config("mario", "htspg", "gen-gaussian", shape=1.2).family_params == {"shape": 1.2}
+    assert make_config("mario", "htspg", "cauchy").family_params == {}
+
+
+def test_algorithm_params_are_nested_and_complete() -> None:
+    """The config holds every hyperparameter of its algorithm, defaults filled in, and none
+    of another's; the task's defaults that the algorithm does not take are left out."""
+    config = make_config("mario", "storm-pg", "gaussian", alpha=0.5)
+    assert config.algo_params == {
+        "lr": 1e-5,
+        "alpha": 0.5,
+        "initial_batch_size": 0,
+        "horizon": 0,
+        "weight_clip": 0.0,
+    }
+    assert "lr" not in make_config("mario", "trpo", "gaussian").algo_params
+
+
+def test_another_algorithms_hyperparameter_is_an_error() -> None:
+    """Setting a hyperparameter the chosen algorithm does not take names who takes it."""
+    with pytest.raises(HtspgError, match="alpha is a parameter of storm-pg, not of htspg-cauchy"):
+        make_config("mario", "htspg", "cauchy", alpha=0.5)
+    with pytest.raises(HtspgError, match="nu is a parameter of student-t, not of htspg-cauchy"):
+        make_config("mario", "htspg", "cauchy", nu=3.0)
 
 
 @pytest.mark.parametrize(

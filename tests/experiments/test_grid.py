@@ -70,7 +70,7 @@ def test_hyperparameter_product_gets_one_folder_per_point(tmp_path: Path) -> Non
         common={**TINY, "lr": 3e-5},
     )
     jobs = grid.expand(tmp_path)
-    assert [(j.config.lr, j.config.beta) for j in jobs] == [
+    assert [(j.config.get("lr"), j.config.get("beta")) for j in jobs] == [
         (1e-5, 0.2),
         (1e-5, 0.5),
         (2e-5, 0.2),
@@ -92,7 +92,7 @@ def test_tagged_points_and_collisions(tmp_path: Path) -> None:
     jobs = _grid(hyperparameters=[{"tag": "ablation", "independent_batches": True}]).expand(
         tmp_path
     )
-    assert jobs[0].config.tag == "ablation" and jobs[0].config.independent_batches
+    assert jobs[0].config.tag == "ablation" and jobs[0].config.get("independent_batches")
     assert jobs[0].seed_dirs()[0].parent.name == "htspg-cauchy-ablation"
     with pytest.raises(HtspgError, match="both write"):
         _grid(hyperparameters=[{"tag": "x", "lr": 1e-5}, {"tag": "x", "lr": 2e-5}]).expand(tmp_path)
@@ -161,7 +161,7 @@ def test_finished_jobs_are_skipped_and_changed_ones_are_not(tmp_path: Path) -> N
     longer = [Job(replace(j.config, iterations=4), j.out) for j in jobs]
     assert not any(j.finished() for j in longer)
     # another configuration is not taken for finished; the runner names the clash
-    other = Job(replace(jobs[0].config, lr=5e-5), tmp_path)
+    other = Job(replace(jobs[0].config, algo_params={"lr": 5e-5}), tmp_path)
     assert not other.finished()
     (result,) = InProcessExecutor().run([other], progress=False)
     assert result.status == "failed" and "different configuration" in (result.error or "")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from htspg.envs import TASKS
 from htspg.experiments import catalog
 from htspg.experiments.figures import Figure, run_figure
 
@@ -35,7 +36,7 @@ def test_hopper_figures_are_defined_but_not_in_reproduce_all() -> None:
     assert "hopper" not in catalog.FIGURE_NAMES
     hopper = catalog.figure("hopper")
     assert hopper.seeds == tuple(range(5))
-    assert {e.overrides["max_env_steps"] for e in hopper.entries} == {catalog.BUDGETS["hopper"]}
+    assert {e.overrides["max_env_steps"] for e in hopper.entries} == {TASKS["hopper"].budget}
     labels = [e.display() for e in hopper.entries]
     assert any("LOGO" in x for x in labels) and any("no demonstrations" in x for x in labels)
     quick = catalog.figure("hopper", quick=True)

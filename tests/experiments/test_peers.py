@@ -20,7 +20,7 @@ from htspg.experiments import catalog, peers  # noqa: E402
 from htspg.experiments.config import make_config  # noqa: E402
 from htspg.experiments.figures import Entry, Figure, summarize_figure  # noqa: E402
 from htspg.experiments.grid import Job  # noqa: E402
-from htspg.experiments.runner import train  # noqa: E402
+from htspg.experiments.training import train  # noqa: E402
 
 SUMMARY_KEYS = {
     "seed",
@@ -49,7 +49,7 @@ def _tiny_figure(env: str, steps: int, every: int) -> Figure:
         "HT-SPG vs the SB3 peers at a tiny budget",
         (Entry(env, "htspg", "cauchy", {"sigma": 0.05, **_tiny(steps, every)}),),
     )
-    return peers.with_peers(base)
+    return catalog.with_peers(base)
 
 
 def test_peer_configs_are_validated() -> None:
@@ -66,7 +66,7 @@ def test_peer_configs_are_validated() -> None:
 
 def test_with_peers_adds_ppo_and_sac_with_the_panel_budget() -> None:
     fig = catalog.figure("sparse-1d", quick=True)
-    added = peers.with_peers(fig).entries[len(fig.entries) :]
+    added = catalog.with_peers(fig).entries[len(fig.entries) :]
     assert [(e.env, e.algo) for e in added] == [
         (env, algo) for env in ("mario", "pmc", "pendulum") for algo in ("sb3-ppo", "sb3-sac")
     ]
@@ -77,12 +77,12 @@ def test_with_peers_adds_ppo_and_sac_with_the_panel_budget() -> None:
         assert entry.overrides["eval_every_steps"] == budget["eval_every_steps"]
     # the parametrization figure has no task panel of its own: nothing to add
     param = catalog.figure("parametrization", quick=True)
-    assert peers.with_peers(param) is param
+    assert catalog.with_peers(param) is param
 
 
 def test_missing_sb3_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import now raises ImportError
-    with pytest.raises(HtspgError, match=r"install htspg\[peers\]"):
+    with pytest.raises(HtspgError, match=r"install htspg\[sb3\]"):
         peers.require_sb3()
 
 
@@ -198,7 +198,7 @@ def test_peers_heavy_tailed_figure_gives_ppo_three_families_at_the_1d_budgets() 
             assert entry.overrides["eval_every_steps"] == steps // catalog.EVALUATIONS_PER_RUN
             if entry.algo == "htspg":  # the reference runs sparse-1d's tuned step size
                 assert entry.overrides["lr"] == tuned[f"{entry.env}/htspg-cauchy"]["chosen"]["lr"]
-    assert peers.with_peers(fig) is fig  # it has its peers already
+    assert catalog.with_peers(fig) is fig  # it has its peers already
     assert "a tenth" in catalog.figure("peers-heavy-tailed", quick=True).description
 
 

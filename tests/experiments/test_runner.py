@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from htspg.errors import HtspgError
-from htspg.experiments import runner
+from htspg.experiments import runfolder, runner
 from htspg.experiments.config import TrainConfig, make_config
-from htspg.experiments.runner import train
 from htspg.experiments.store import load_checkpoint
+from htspg.experiments.training import train
 
 SPEC_COLUMNS = [
     "iteration",
@@ -74,7 +74,7 @@ def test_train_writes_a_folder_per_seed(tmp_path: Path) -> None:
         saved = json.loads((folder / "config.json").read_text())
         assert saved["seed"] == seed
         assert (saved["env"], saved["algo"], saved["policy"]) == ("mario", "htspg", "cauchy")
-        assert saved["lr"] == 1e-4 and saved["batch_size"] == 4
+        assert saved["algo_params"]["lr"] == 1e-4 and saved["batch_size"] == 4
         assert saved["task"]["id"] == "htspg/Mario1D-v0"
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["seed"] == seed and summary["iterations"] == 6
@@ -225,7 +225,7 @@ def test_corrupt_checkpoint_is_named_with_the_way_out(tmp_path: Path) -> None:
 def test_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
     """Resuming with another step size raises an HtspgError naming lr and --restart."""
     train(_config(iterations=5), tmp_path, progress=False)
-    with pytest.raises(HtspgError, match=r"differs in: lr.*--restart"):
+    with pytest.raises(HtspgError, match=r"differs in: algo_params.lr.*--restart"):
         train(_config(iterations=8, lr=3e-4), tmp_path, progress=False)
 
 
@@ -281,7 +281,7 @@ def test_write_check_of_parallel_jobs_into_one_folder_never_collides(tmp_path: P
     def check() -> None:
         try:
             for _ in range(300):
-                runner._check_writable(tmp_path)
+                runfolder.check_writable(tmp_path)
         except HtspgError as exc:
             errors.append(exc)
 

@@ -39,6 +39,11 @@ class Transition:
     events: dict[str, Array]
 
 
+@dataclasses.dataclass(frozen=True)
+class NoParams:
+    """The parameters of a task that has none."""
+
+
 class BatchedTask(ABC):
     """Dynamics of a task over arrays of N copies, and everything other modules know of it.
 
@@ -91,7 +96,7 @@ class BatchedTask(ABC):
     env_id: ClassVar[str]
     entry_point: ClassVar[str]
     max_episode_steps: ClassVar[int]
-    Params: ClassVar[type]
+    Params: ClassVar[type] = NoParams
     config_extras: ClassVar[dict[str, Any]] = {}
     state_dim: ClassVar[int]
     observation_low: ClassVar[tuple[float, ...]]

@@ -118,6 +118,15 @@ class TrainConfig:
             learner.check_run(self)
         return self
 
+    def get(self, name: str) -> Any:
+        """The value of a run-level field, an algorithm hyperparameter or a family parameter."""
+        for values in (self.algo_params, self.family_params):
+            if name in values:
+                return values[name]
+        if name in run_fields():
+            return getattr(self, name)
+        raise HtspgError(f"{self.algo}-{self.policy} has no parameter {name!r}")
+
     def learner(self) -> Any:
         """The algorithm (or peer) object of ``algo`` with ``algo_params``, validated."""
         return build(params_class(self.algo), dict(self.algo_params), f"algorithm {self.algo}")
@@ -135,6 +144,18 @@ class TrainConfig:
         for key in NOT_FINGERPRINTED:
             d.pop(key)
         return d
+
+
+def fingerprint_diff(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+    """The keys where two fingerprints differ, nested ones as ``algo_params.lr``."""
+    keys = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            keys.extend(fingerprint_diff(a, b, f"{prefix}{key}."))
+        elif a != b:
+            keys.append(prefix + key)
+    return keys
 
 
 def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
@@ -170,12 +191,16 @@ def _family_names(policy: str) -> list[str]:
     return [p.name for p in family_params(policy)]
 
 
-def make_config(env: str, algo: str, policy: str, **overrides: Any) -> TrainConfig:
+def make_config(
+    env: str, algo: str, policy: str, *, foreign: str = "error", **overrides: Any
+) -> TrainConfig:
     """A validated config: field defaults, then the task's defaults, then ``overrides``.
 
     ``overrides`` are flat: run-level fields, the algorithm's hyperparameters and the family's
-    shape parameters by name (``nested`` dicts ``algo_params`` / ``family_params`` are also
-    accepted). Values of ``None`` are ignored, so CLI flags left unset fall back.
+    shape parameters by name (nested dicts ``algo_params`` / ``family_params`` are also
+    accepted). Values of ``None`` are ignored, so CLI flags left unset fall back. A value
+    that belongs to another algorithm or family is an error, or with ``foreign="drop"`` (a
+    grid whose point names, say, HT-SPG's β for every algorithm) left out.
     """
     env = canonical_env_name(env)
     check_choice("algorithm", algo, learner_names())
@@ -186,6 +211,10 @@ def make_config(env: str, algo: str, policy: str, **overrides: Any) -> TrainConf
         **given.pop("family_params", {}),
         **given,
     }
+    if foreign == "drop":
+        given = {
+            k: v for k, v in given.items() if k in _names_of(algo, policy) or k not in _all_names()
+        }
     _check_names(algo, policy, given)
     values = {**defaults_for(env, algo, policy), **given}
     algo_names, family = _algo_names(algo), _family_names(policy)
@@ -204,11 +233,19 @@ def make_config(env: str, algo: str, policy: str, **overrides: Any) -> TrainConf
     return replace(base, **run, algo_params=algo_params, family_params=family_values).validate()
 
 
+def _names_of(algo: str, policy: str) -> set[str]:
+    return {*run_fields(), *_algo_names(algo), *_family_names(policy)}
+
+
+def _all_names() -> set[str]:
+    names = {n for a in learner_names() for n in _algo_names(a)}
+    return names | {n for f in family_names() for n in _family_names(f)}
+
+
 def _check_names(algo: str, policy: str, given: dict[str, Any]) -> None:
     """Every name a user gives must belong to the run, the algorithm or the family."""
-    from htspg.experiments.learners import learner_names as names
-
-    allowed = {*run_fields(), *_algo_names(algo), *_family_names(policy)}
+    names = learner_names
+    allowed = _names_of(algo, policy)
     unknown = sorted(set(given) - allowed)
     if not unknown:
         return

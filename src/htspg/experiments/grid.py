@@ -39,6 +39,7 @@ from typing import Any
 from htspg.errors import HtspgError
 from htspg.experiments.config import TrainConfig, make_config, parse_seeds
 from htspg.experiments.runfolder import RunResult, finished_summary, run_dir
+from htspg.experiments.store import read_json
 
 GRID_KEYS = (
     "name",
@@ -289,7 +290,7 @@ class Grid:
             if several and "tag" not in point:
                 values["tag"] = "-".join(t for t in (self.common.get("tag"), point_tag(point)) if t)
             try:
-                config = make_config(env, algo, policy, seeds=self.seeds, **values)
+                config = make_config(env, algo, policy, seeds=self.seeds, foreign="drop", **values)
             except HtspgError as exc:
                 tag = f"-{values['tag']}" if values.get("tag") else ""
                 raise HtspgError(f"grid {self.name!r}, {env} {algo}-{policy}{tag}: {exc}") from exc

@@ -23,7 +23,7 @@ from htspg.demos import DEFAULT_PATH, Demonstrations
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
-from htspg.experiments.config import TrainConfig, make_policy
+from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
 from htspg.experiments.evaluation import evaluate
 from htspg.experiments.runfolder import (
     RunResult,
@@ -218,7 +218,7 @@ def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> N
             "runs can still be evaluated and plotted)"
         )
     if old != new:
-        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        diff = fingerprint_diff(old, new)
         raise HtspgError(
             f"checkpoint {ckpt} was written by a different configuration (differs in: "
             f"{', '.join(diff)}); run with --restart to start over, or use another --out"
