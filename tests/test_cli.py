@@ -1,4 +1,4 @@
-"""The command line: train --json, one-line errors, list, evaluate and plot (SPEC §6)."""
+"""The command line: train --json, one-line errors, list, evaluate and plot (docs/design.md §6)."""
 
 from __future__ import annotations
 

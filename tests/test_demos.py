@@ -1,4 +1,5 @@
-"""Demonstrations (SPEC §5): the file format, recording, and the `demonstrations` commands."""
+"""Demonstrations (docs/design.md §5): the file format, recording, and the `demonstrations`
+commands."""
 
 from __future__ import annotations
 

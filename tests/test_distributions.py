@@ -1,4 +1,4 @@
-"""The policy families (SPEC §2) checked against scipy.stats."""
+"""The policy families (docs/design.md §2) checked against scipy.stats."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def _torch_dist(family: Family, loc: float, scale: float) -> torch.distributions
 
 
 def test_family_names_are_the_spec_ones() -> None:
-    """The registry holds exactly the families of SPEC §2, in order."""
+    """The registry holds exactly the families of docs/design.md §2, in order."""
     assert family_names() == ALL_NAMES
     assert make_family("student-t").params == {"nu": 2.0}
     assert make_family("gen-gaussian", shape=0.8).params == {"shape": 0.8}

@@ -58,7 +58,7 @@ KNOWN_FISHER = {
     "logistic": ({}, (1.0 / 3.0, 0.0, (math.pi**2 + 3.0) / 9.0)),
     "student-t": ({"nu": 2.0}, (3.0 / 5.0, 0.0, 4.0 / 5.0)),
     "gumbel": ({}, (1.0, EULER - 1.0, math.pi**2 / 6.0 + (1.0 - EULER) ** 2)),
-    "gen-gaussian": ({"beta": 1.5}, _gen_gaussian_constants(1.5)),
+    "gen-gaussian": ({"shape": 1.5}, _gen_gaussian_constants(1.5)),
 }
 
 
@@ -127,7 +127,7 @@ def _scipy_kl(family: str, params: dict, loc: float, scale: float) -> float:
         ("logistic", {}, 1e-8),
         ("student-t", {"nu": 2.0}, 1e-7),
         ("student-t", {"nu": 5.0}, 1e-7),
-        ("gen-gaussian", {"beta": 1.5}, 3e-3),
+        ("gen-gaussian", {"shape": 1.5}, 3e-3),
     ],
 )
 def test_quadrature_kl_is_accurate(name: str, params: dict, rtol: float) -> None:
@@ -218,7 +218,7 @@ def _step_inputs(policy: Policy, seed: int, n: int = 400) -> tuple:
 
 @pytest.mark.parametrize(
     ("name", "params"),
-    [("gaussian", {}), ("cauchy", {}), ("logistic", {}), ("gen-gaussian", {"beta": 1.5})],
+    [("gaussian", {}), ("cauchy", {}), ("logistic", {}), ("gen-gaussian", {"shape": 1.5})],
 )
 @pytest.mark.parametrize("max_kl", [1e-3, 1e-2])
 def test_trust_region_step_respects_the_kl_bound(name: str, params: dict, max_kl: float) -> None:

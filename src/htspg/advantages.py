@@ -1,4 +1,4 @@
-"""Advantage estimates for the trust-region baselines (SPEC §4 ``trpo``, ``logo``).
+"""Advantage estimates for the trust-region baselines (docs/design.md §4 ``trpo``, ``logo``).
 
 Generalized advantage estimation (Schulman et al. 2016) over trajectories laid out one after
 another, and a value network V_w(s) fitted to the GAE returns by L-BFGS with an L2 penalty,

@@ -1,4 +1,5 @@
-"""Demonstrations for Sparse Hopper (SPEC §5): a sub-optimal dense-reward demonstrator's episodes.
+"""Demonstrations for Sparse Hopper (docs/design.md §5): a sub-optimal dense-reward
+demonstrator's episodes.
 
 As in LOGO: a policy trained on the dense Hopper reward to a modest return (LOGO's averaged
 about 1369), five of its deterministic episodes recorded. The demonstrator is

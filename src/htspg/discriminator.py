@@ -1,4 +1,4 @@
-"""LOGO's discriminator D(s, a) and the Adam step that trains it (SPEC §4 ``logo``).
+"""LOGO's discriminator D(s, a) and the Adam step that trains it (docs/design.md §4 ``logo``).
 
 D is an MLP (128-128 tanh) with a sigmoid output, trained by binary cross-entropy with the
 labels of LOGO's code: the policy's own (s, a) pairs 1, the demonstrations' pairs 0. The

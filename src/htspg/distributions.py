@@ -1,4 +1,4 @@
-"""The policy families of SPEC §2, registered by name in one place.
+"""The policy families of docs/design.md §2, registered by name in one place.
 
 A family is a location–scale distribution: an action is ``a = μ + σ ε`` with ``ε`` drawn from
 the family's standard form. Rollouts draw ``ε`` with numpy (all the noise of an iteration in

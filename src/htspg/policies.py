@@ -1,4 +1,4 @@
-"""Policies π_θ(a|s): a family (SPEC §2) around a location μ_θ(s), with a scale σ.
+"""Policies π_θ(a|s): a family (docs/design.md §2) around a location μ_θ(s), with a scale σ.
 
 Parameters of every seed are one flat vector, stacked as ``theta[S, d]``: seeds are an array
 axis. A location maps ``(theta, obs, seed_index)`` to ``μ`` for each observation row, where

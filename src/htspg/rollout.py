@@ -1,9 +1,9 @@
-"""Batched sampling of trajectories for all seeds at once (SPEC §3).
+"""Batched sampling of trajectories for all seeds at once (docs/design.md §3).
 
 All the randomness of a batch — initial states, horizons ``T ~ Geom(1 - γ^½)`` on {0, 1, …}
 and the standardized action noise — is drawn up front into a :class:`RolloutNoise`, one seed
 at a time from that seed's own generator. Playing the same noise under two parameters gives
-the coupled trajectory pair ξ_k(θ_k), ξ_k(θ_{k-1}) of HT-SPG (SPEC §4).
+the coupled trajectory pair ξ_k(θ_k), ξ_k(θ_{k-1}) of HT-SPG (docs/design.md §4).
 
 The step loop advances only the trajectories still running (their horizon not reached, not
 terminated), so the work and the reported ``env_steps`` are the steps actually simulated.

@@ -245,6 +245,49 @@ class TrustRegionStep:
     fraction: float
 
 
+class _SeedProblem:
+    """One seed's surrogate objective and KL around θ_k on its batch of steps."""
+
+    def __init__(
+        self,
+        policy: Policy,
+        theta: Array,
+        obs: Array,
+        action: Array,
+        advantage: Array,
+        old_log_prob: Array | None,
+    ) -> None:
+        self.policy = policy
+        self.theta = torch.from_numpy(np.ascontiguousarray(theta, dtype=np.float64))
+        self.obs, self.action = torch.from_numpy(obs), torch.from_numpy(action)
+        self.advantage = torch.from_numpy(advantage)
+        self.rows = np.zeros(len(obs), dtype=np.int64)
+        with torch.no_grad():
+            self.fixed = (
+                torch.from_numpy(old_log_prob)
+                if old_log_prob is not None
+                else self.log_prob(self.theta)
+            )
+
+    def log_prob(self, th: torch.Tensor) -> torch.Tensor:
+        """log π_th(a|s) of every step."""
+        return self.policy.log_prob(th[None], self.obs, self.action, self.rows)
+
+    def surrogate_t(self, th: torch.Tensor) -> torch.Tensor:
+        """The importance-weighted advantage mean, differentiable in ``th``."""
+        return (torch.exp(self.log_prob(th) - self.fixed) * self.advantage).mean()
+
+    def surrogate(self, candidate: torch.Tensor) -> float:
+        """The surrogate at a candidate θ."""
+        with torch.no_grad():
+            return float(self.surrogate_t(candidate))
+
+    def kl(self, candidate: torch.Tensor) -> float:
+        """The mean KL(π_θk ‖ π_candidate) over the batch's states."""
+        with torch.no_grad():
+            return float(mean_kl(self.policy, self.theta, candidate, self.obs))
+
+
 def trust_region_step(
     policy: Policy,
     theta: Array,
@@ -265,47 +308,24 @@ def trust_region_step(
     uses π_k from before its improvement step), else against π_θ; the KL bound and the Fisher
     matrix are always at θ.
     """
-    theta_t = torch.from_numpy(np.ascontiguousarray(theta, dtype=np.float64))
-    obs_t, action_t = torch.from_numpy(obs), torch.from_numpy(action)
-    advantage_t = torch.from_numpy(advantage)
-    rows = np.zeros(len(obs), dtype=np.int64)
-
-    def log_prob(th: torch.Tensor) -> torch.Tensor:
-        return policy.log_prob(th[None], obs_t, action_t, rows)
-
-    with torch.no_grad():
-        fixed = torch.from_numpy(old_log_prob) if old_log_prob is not None else log_prob(theta_t)
-
-    def surrogate_t(th: torch.Tensor) -> torch.Tensor:
-        return (torch.exp(log_prob(th) - fixed) * advantage_t).mean()
-
-    th = theta_t.clone().requires_grad_(True)
-    (grad,) = torch.autograd.grad(surrogate_t(th), th)
+    problem = _SeedProblem(policy, theta, obs, action, advantage, old_log_prob)
+    th = problem.theta.clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad(problem.surrogate_t(th), th)
     gradient_norm = float(grad.norm())
     unchanged = TrustRegionStep(theta.copy(), gradient_norm, 0.0, 0.0, 0.0)
     if not (np.isfinite(gradient_norm) and gradient_norm > 0):
         return unchanged
-
-    fisher_vector = fisher_vector_product(policy, theta_t, obs_t, damping)
+    fisher_vector = fisher_vector_product(policy, problem.theta, problem.obs, damping)
     direction = conjugate_gradient(fisher_vector, grad, cg_iterations)
     curvature = float(direction @ fisher_vector(direction))
     if not (np.isfinite(curvature) and curvature > 0):
         return unchanged
     # ½ xᵀFx scaled to max_kl: the step to the boundary of the quadratic trust region.
     full_step = direction * np.sqrt(2.0 * max_kl / curvature)
-
-    def surrogate(candidate: torch.Tensor) -> float:
-        with torch.no_grad():
-            return float(surrogate_t(candidate))
-
-    def kl(candidate: torch.Tensor) -> float:
-        with torch.no_grad():
-            return float(mean_kl(policy, theta_t, candidate, obs_t))
-
     result = backtracking_line_search(
-        surrogate,
-        kl,
-        theta_t,
+        problem.surrogate,
+        problem.kl,
+        problem.theta,
         full_step,
         float(grad @ full_step),
         max_kl,

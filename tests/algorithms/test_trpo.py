@@ -1,4 +1,5 @@
-"""TRPO (SPEC §4): its state, seed independence, the KL bound per iteration, and learning."""
+"""TRPO (docs/design.md §4): its state, seed independence, the KL bound per iteration, and
+learning."""
 
 from __future__ import annotations
 

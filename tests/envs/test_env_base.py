@@ -46,7 +46,7 @@ def _actions(name: str, task: BatchedTask, rng: np.random.Generator, steps: int)
 
 
 def test_registered_ids_match_tasks() -> None:
-    """`import htspg` registers every task under the id and episode limit of SPEC §1."""
+    """`import htspg` registers every task under the id and episode limit of docs/design.md §1."""
     assert htspg.__version__
     for name, env_id, limit in ENVS:
         assert ENV_IDS[name] == env_id

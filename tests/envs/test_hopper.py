@@ -1,4 +1,4 @@
-"""Sparse Hopper (SPEC §1): the Gymnasium env, its reward rule, and the batched form."""
+"""Sparse Hopper (docs/design.md §1): the Gymnasium env, its reward rule, and the batched form."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""1D Mario (SPEC §1): transition and reward rules as property tests."""
+"""1D Mario (docs/design.md §1): transition and reward rules as property tests."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Pathological Mountain Car (SPEC §1): dynamics, the two goals and the energy cost."""
+"""Pathological Mountain Car (docs/design.md §1): dynamics, the two goals and the energy cost."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def _step(s: float, a: float, **kwargs: float) -> Transition:
 
 
 def test_band_edges_match_spec() -> None:
-    """The reference-code rule gives the bands quoted in SPEC §1."""
+    """The reference-code rule gives the bands quoted in docs/design.md §1."""
     assert NEAR_BAND == pytest.approx((2.6474, 2.6859), abs=1e-4)
     assert WINDOW[1] - WINDOW[0] == pytest.approx(1.25e-4, rel=0.01)
     assert WINDOW[0] == pytest.approx(-4 / 3, abs=1e-3)

@@ -1,4 +1,4 @@
-"""Sparse Pendulum (SPEC §1): Pendulum-v1 dynamics with a ±2° upright reward."""
+"""Sparse Pendulum (docs/design.md §1): Pendulum-v1 dynamics with a ±2° upright reward."""
 
 from __future__ import annotations
 

@@ -214,7 +214,7 @@ CHECKS = [
 
 
 def test_builtin_tasks_are_registered() -> None:
-    """The four tasks of SPEC §1, in the order the CLI lists them."""
+    """The four tasks of docs/design.md §1, in the order the CLI lists them."""
     assert NAMES[:4] == ["mario", "pmc", "pendulum", "hopper"]
     assert dict(ENV_IDS) == {name: task.env_id for name, task in TASKS.items()}
 

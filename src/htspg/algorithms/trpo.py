@@ -1,4 +1,4 @@
-"""TRPO (Schulman et al. 2015) with GAE and a fitted value network (SPEC §4 ``trpo``).
+"""TRPO (Schulman et al. 2015) with GAE and a fitted value network (docs/design.md §4 ``trpo``).
 
 Each iteration, per seed: B fixed-horizon trajectories at θ_k — or, with ``min_batch_steps``,
 successive chunks of B until the seed has simulated at least that many steps (LOGO's ≥ 20 000

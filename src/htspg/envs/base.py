@@ -71,7 +71,8 @@ class BatchedTask(ABC):
     Outcomes:
         event_reduce: per event name, how an episode's per-step indicators reduce to one
             number ("any", "mean" or "sum"; see :class:`Transition`).
-        success_event: the event whose episode value is the task's success measure (SPEC §1).
+        success_event: the event whose episode value is the task's success measure
+            (docs/design.md §1).
         trap_event: an event that is a spurious outcome, reported apart from success (figures
             count the seeds mostly trapped there, tables add a column), or None (default).
         trap_label: how figures and tables name the trap event's rate (required with one).
@@ -105,7 +106,7 @@ class BatchedTask(ABC):
     action_high: ClassVar[tuple[float, ...]]
     #: per event name, how an episode's per-step indicators reduce to one number
     event_reduce: ClassVar[dict[str, Literal["any", "mean", "sum"]]]
-    #: the event whose episode value is the task's success measure (SPEC §1)
+    #: the event whose episode value is the task's success measure (docs/design.md §1)
     success_event: ClassVar[str]
     trap_event: ClassVar[str | None] = None
     trap_label: ClassVar[str] = ""

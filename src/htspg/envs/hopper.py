@@ -1,4 +1,4 @@
-"""Sparse Hopper (SPEC §1), batched: N copies of Gymnasium's Hopper-v5 physics as arrays.
+"""Sparse Hopper (docs/design.md §1), batched: N copies of Gymnasium's Hopper-v5 physics as arrays.
 
 The state of a copy is its full MuJoCo integration state — time, ``qpos``, ``qvel`` and the
 constraint solver's warm start (``mj_getState`` with :data:`STATE_SPEC`) — one row of a
@@ -7,7 +7,8 @@ Hopper-v5's ``frame_skip`` physics steps and reads the row back; observation, he
 termination and the rewards are then computed for all rows at once from Hopper-v5's own
 parameters. So ``step`` is a pure function of ``(state, action)``, as for the 1-D tasks: the
 rollout's compaction (``state[keep]``) works unchanged, and a batch's initial states can be
-played again under other parameters (HT-SPG's coupled pair ξ_k(θ_k), ξ_k(θ_{k−1}); SPEC §4).
+played again under other parameters (HT-SPG's coupled pair ξ_k(θ_k), ξ_k(θ_{k−1});
+docs/design.md §4).
 Env-copy indices into a pool of live envs would not allow that replay: a copy's state is gone
 once it has been stepped. ``tests/envs/test_hopper.py`` checks, step by step, that the batched
 form and ``gymnasium.make("htspg/SparseHopper-v0")`` agree.
@@ -17,31 +18,15 @@ MuJoCo is imported when a task is built, not when this module is imported.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, Transition, float_field
+from htspg.envs.base import Array, BatchedTask, Transition
+from htspg.envs.hopper_params import SparseHopperParams
 
-#: the sparse reward pays on every step whose torso x exceeds the initial x by more than this
-SPARSE_THRESHOLD = 2.0
 OBS_DIM = 11
 ACT_DIM = 3
-
-
-@dataclass(frozen=True)
-class SparseHopperParams:
-    """The parameters of :class:`SparseHopper` (and of its Gymnasium face)."""
-
-    threshold: float = SPARSE_THRESHOLD
-    """A step pays 1 when the torso x is more than this past its initial x; finite."""
-
-    def __post_init__(self) -> None:
-        threshold = float_field(self, "threshold")
-        if not math.isfinite(threshold):
-            raise ValueError(f"threshold {threshold} must be finite")
 
 
 def _state_spec() -> int:
@@ -65,7 +50,7 @@ class SparseHopper(BatchedTask):
     - ``dense_reward`` (sum): Hopper-v5's reward, so an episode's value is its dense return.
 
     Steps survived per episode are the trajectory lengths, the sparse return is the episode
-    return. Actions are clipped to [-1, 1] before they reach the physics (SPEC §2); MuJoCo
+    return. Actions are clipped to [-1, 1] before they reach the physics (docs/design.md §2); MuJoCo
     would clamp the controls the same way, so only the dense reward's control cost sees it.
     """
 
@@ -100,7 +85,7 @@ class SparseHopper(BatchedTask):
     quick_factor = 0.1
     # htspg render films a MuJoCo scene
     renderable = True
-    # An MLP 64-64 location (SPEC §2); TRPO and LOGO as in LOGO's code: a learned
+    # An MLP 64-64 location (docs/design.md §2); TRPO and LOGO as in LOGO's code: a learned
     # state-independent log-scale starting at σ = 1, and up to 20 000 steps an iteration
     # (20 episodes of at most 1000 steps).
     defaults = {"location": "mlp"}

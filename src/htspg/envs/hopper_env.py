@@ -1,4 +1,4 @@
-"""The Gymnasium face of Sparse Hopper (SPEC §1): Hopper-v5 with the sparse reward.
+"""The Gymnasium face of Sparse Hopper (docs/design.md §1): Hopper-v5 with the sparse reward.
 
 Importing this module imports MuJoCo; ``import htspg`` registers ``htspg/SparseHopper-v0``
 with this module as a lazy entry point, so MuJoCo loads only when the env is made.
@@ -13,7 +13,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from numpy.typing import NDArray
 
-from htspg.envs.hopper import SPARSE_THRESHOLD, SparseHopperParams
+from htspg.envs.hopper_params import SPARSE_THRESHOLD, SparseHopperParams
 
 
 class SparseHopperEnv(HopperEnv):

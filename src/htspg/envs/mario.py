@@ -1,4 +1,4 @@
-"""1D Mario (SPEC §1): walk left from s0 = 0.9 and collect the coin at s = 0."""
+"""1D Mario (docs/design.md §1): walk left from s0 = 0.9 and collect the coin at s = 0."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ class Mario1D(BatchedTask):
     # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
     suite = "sparse-1d"
     # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
-    # too (SPEC §4); the step size was tuned on seeds 100–104, never on the reported 0–9
+    # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:

@@ -1,4 +1,5 @@
-"""Pathological Mountain Car (SPEC §1): a spurious goal worth 10 near the start, 500 far away."""
+"""Pathological Mountain Car (docs/design.md §1): a spurious goal worth 10 near the start,
+500 far away."""
 
 from __future__ import annotations
 
@@ -68,7 +69,7 @@ class PathologicalMountainCar(BatchedTask):
     # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
     suite = "sparse-1d"
     # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
-    # too (SPEC §4); the step size was tuned on seeds 100–104, never on the reported 0–9
+    # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}
 
     @property

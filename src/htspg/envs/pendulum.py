@@ -1,4 +1,5 @@
-"""Sparse Pendulum (SPEC §1): Pendulum-v1 dynamics, reward 1 while within ±2° of upright."""
+"""Sparse Pendulum (docs/design.md §1): Pendulum-v1 dynamics, reward 1 while within ±2° of
+upright."""
 
 from __future__ import annotations
 
@@ -66,7 +67,7 @@ class SparsePendulum(BatchedTask):
     # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
     suite = "sparse-1d"
     # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
-    # too (SPEC §4); the step size was tuned on seeds 100–104, never on the reported 0–9
+    # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"}
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:

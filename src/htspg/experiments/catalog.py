@@ -137,7 +137,7 @@ def _hopper_entries() -> list[Entry]:
             {**HOPPER_HTSPG, "tag": "no-demos"},
             label="HT-SPG (Cauchy), no demonstrations",
         ),
-        # LOGO: its settings (SPEC §4) except the batch — chunks of 5 episodes up to 5000
+        # LOGO: its settings (docs/design.md §4) except the batch — chunks of 5 episodes up to 5000
         # steps an iteration, a quarter of LOGO's 20 000, so that the budget holds 200
         # iterations
         Entry(

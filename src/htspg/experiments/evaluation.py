@@ -1,4 +1,4 @@
-"""Evaluation of policies on fresh, fixed-length episodes (SPEC §1 success measures)."""
+"""Evaluation of policies on fresh, fixed-length episodes (docs/design.md §1 success measures)."""
 
 from __future__ import annotations
 

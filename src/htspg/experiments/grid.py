@@ -3,7 +3,7 @@
 A :class:`Grid` says what to train; :meth:`Grid.expand` turns it into :class:`Job` s in a fixed
 order (env, algorithm, policy, hyperparameter point, seed chunk). A job is one
 :class:`~htspg.experiments.config.TrainConfig` over a subset of its seeds plus the output root
-its run folders go under (SPEC §6), so any executor can run it anywhere that sees the same
+its run folders go under (docs/design.md §6), so any executor can run it anywhere that sees the same
 files. A job whose seeds all have a ``summary.json`` at the requested budget is finished, and
 executors skip it, which is how a re-run sweep continues where it stopped.
 

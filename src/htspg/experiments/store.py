@@ -1,4 +1,4 @@
-"""Run folders on disk: atomic writes, progress tables, checkpoints (SPEC §6).
+"""Run folders on disk: atomic writes, progress tables, checkpoints (docs/design.md §6).
 
 A run of one seed lives in ``OUT/<env>/<algo>-<policy>/seed_<k>/`` with ``config.json``,
 ``progress.csv``, ``summary.json`` and ``checkpoint.npz``. Every file is written to a

@@ -1,0 +1,151 @@
+"""The shape of the code: no import circle anywhere in src/, and no long functions.
+
+Imports are read from the source (top-level and inside functions alike; those under
+``if TYPE_CHECKING:`` are for type checkers only and do not count). Importing
+``htspg.a.b`` is an edge to the module ``htspg.a.b``; the implicit import of the package
+``htspg.a`` that Python makes on the way is not counted, as import checkers do.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+PACKAGE = SRC / "htspg"
+#: the longest function body allowed, in lines (the issue's "none over ~50 lines")
+MAX_FUNCTION_LINES = 60
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(SRC).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _imports(tree: ast.AST, modules: dict[str, Path], here: str) -> set[str]:
+    found: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name in modules)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                if sub in modules:
+                    found.add(sub)
+                elif node.module in modules:
+                    found.add(node.module)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    found.discard(here)
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module → the htspg modules it imports."""
+    modules = _modules()
+    return {
+        name: _imports(ast.parse(path.read_text()), modules, name)
+        for name, path in modules.items()
+    }
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+
+    def strong(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    return out
+
+
+def test_no_import_circle_in_src() -> None:
+    """No set of modules imports itself round, directly or through others."""
+    assert cycles(import_graph()) == []
+
+
+def test_the_cycle_check_finds_a_circle() -> None:
+    """The check itself: a → b → c → a is one circle, d alone is none."""
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert cycles(graph) == [["a", "b", "c"]]
+
+
+def test_core_does_not_import_the_experiments_layer() -> None:
+    """envs → distributions → policies → rollout → estimators → algorithms know nothing of
+    run folders, figures, trainers or the command line."""
+    core = ("htspg.envs", "htspg.distributions", "htspg.policies", "htspg.rollout")
+    core += ("htspg.estimators", "htspg.algorithms", "htspg.guidance", "htspg.stats")
+    graph = import_graph()
+    for module, imported in graph.items():
+        if module.startswith(core):
+            upward = {m for m in imported if m.startswith(("htspg.experiments", "htspg.cli"))}
+            assert not upward, (module, upward)
+
+
+def test_no_module_takes_another_modules_private_names() -> None:
+    """``from htspg.x import _name`` would tie two modules by what one of them hides."""
+    offenders = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("htspg"):
+                offenders += [
+                    (path.name, a.name)
+                    for a in node.names
+                    if a.name.startswith("_") and not a.name.endswith("__")
+                ]
+    assert offenders == []
+
+
+def test_no_function_is_long() -> None:
+    """Long functions are split into named steps: none over MAX_FUNCTION_LINES lines."""
+    long = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                length = (node.end_lineno or node.lineno) - node.lineno + 1
+                if length > MAX_FUNCTION_LINES:
+                    long.append((path.relative_to(SRC).as_posix(), node.name, length))
+    assert long == []
