@@ -12,7 +12,7 @@ import numpy as np
 
 from htspg.envs import TASKS
 from htspg.errors import HtspgError
-from htspg.experiments.config import make_config
+from htspg.experiments.config import TrainConfig, make_config
 from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
@@ -95,6 +95,47 @@ def run_figure(
     return summarize_figure(figure, out, seeds)
 
 
+def _entry_results(
+    entry: Entry,
+    config: TrainConfig,
+    panel: str,
+    curves: SeedCurves,
+    threshold: float,
+    trap: str | None,
+) -> dict[str, Any]:
+    """One entry's part of ``results.json``: its finals with intervals, the seeds reaching
+    the threshold, the seed fractions, the budget and every seed's summary."""
+    reach = steps_to_threshold(curves.raw, threshold)
+    summaries = curves.summaries
+    finals = {
+        key: mean_interval([s[key] for s in summaries])
+        for key in summaries[0]
+        if key.startswith("final_") and key.endswith(("_rate", "_return"))
+    }
+    return {
+        "env": config.env,
+        "panel": panel,
+        "label": entry.display(),
+        "config": config.to_json(),
+        **finals,
+        "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
+        "steps_to_threshold": [None if np.isnan(x) else float(x) for x in reach],
+        "late_fluctuation": mean_interval(late_fluctuation(curves.raw)),
+        # the fraction of seeds whose final policy mostly succeeds (PMC: mostly reaches the
+        # 500 goal) and, where the task has a trap, mostly falls into it
+        "seeds_mostly_successful": seed_fraction([s["final_success_rate"] for s in summaries]),
+        **(
+            {"seeds_mostly_trapped": seed_fraction([s[trap] for s in summaries])}
+            if trap and trap in summaries[0]
+            else {}
+        ),
+        "threshold": threshold,
+        "env_steps_per_seed": mean_interval([s["env_steps"] for s in summaries]),
+        "wall_s_max": max(s["wall_s"] for s in summaries),
+        "seeds": [{k: v for k, v in summary.items() if k != "theta"} for summary in summaries],
+    }
+
+
 def task_panel(panel: str, env: str, curves: list[SeedCurves]) -> Panel:
     """A panel of ``env``'s curves: titled by the task where the panel is the task's own
     (``panel`` is its name), else by ``panel``; the success axis labelled by the task."""
@@ -134,40 +175,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         trap = trap_key(config.env)
         if trap:
             traps[trap] = f"final {task.trap_label}"
-        reach = steps_to_threshold(curves.raw, figure.threshold)
-        finals = {
-            key: mean_interval([s[key] for s in curves.summaries])
-            for key in curves.summaries[0]
-            if key.startswith("final_") and key.endswith(("_rate", "_return"))
-        }
         results["entries"].append(
-            {
-                "env": config.env,
-                "panel": panel,
-                "label": entry.display(),
-                "config": config.to_json(),
-                **finals,
-                "seeds_reaching_threshold": int(np.isfinite(reach).sum()),
-                "steps_to_threshold": [None if np.isnan(x) else float(x) for x in reach],
-                "late_fluctuation": mean_interval(late_fluctuation(curves.raw)),
-                # the fraction of seeds whose final policy mostly succeeds (PMC: mostly
-                # reaches the 500 goal) and, where the task has a trap, mostly falls into it
-                "seeds_mostly_successful": seed_fraction(
-                    [s["final_success_rate"] for s in curves.summaries]
-                ),
-                **(
-                    {"seeds_mostly_trapped": seed_fraction([s[trap] for s in curves.summaries])}
-                    if trap and trap in curves.summaries[0]
-                    else {}
-                ),
-                "threshold": figure.threshold,
-                "env_steps_per_seed": mean_interval([s["env_steps"] for s in curves.summaries]),
-                "wall_s_max": max(s["wall_s"] for s in curves.summaries),
-                "seeds": [
-                    {k: v for k, v in summary.items() if k != "theta"}
-                    for summary in curves.summaries
-                ],
-            }
+            _entry_results(entry, config, panel, curves, figure.threshold, trap)
         )
     figure_panels = [task_panel(p, panel_envs[p], curves) for p, curves in panels.items()]
     plot_learning_curves(figure_panels, out / f"{figure.name}.png")

@@ -70,27 +70,7 @@ def tune(
         for s in (res.result or {})["seeds"]:
             slot["success"].append(s["final_success_rate"])
             slot["return"].append(s["final_mean_return"])
-    entries = {}
-    for key, by_index in scores.items():
-        candidates = []
-        for index in sorted(by_index):
-            slot = by_index[index]
-            candidates.append(
-                {
-                    "overrides": slot["overrides"],
-                    "mean_final_success_rate": float(np.mean(slot["success"])),
-                    "mean_final_return": float(np.mean(slot["return"])),
-                }
-            )
-        best = max(
-            range(len(candidates)),
-            key=lambda i: (
-                candidates[i]["mean_final_success_rate"],
-                candidates[i]["mean_final_return"],
-                -i,
-            ),
-        )
-        entries[key] = {"chosen": candidates[best]["overrides"], "candidates": candidates}
+    entries = {key: _choose(by_index) for key, by_index in scores.items()}
     record = {
         "figure": name,
         "command": command or f"htspg tune {name}",
@@ -102,3 +82,27 @@ def tune(
     }
     write_json(write_to or catalog.TUNED_DIR / f"{name}.json", record)
     return record
+
+
+def _choose(by_index: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """An entry's candidates with their mean scores, and the winner: the highest mean final
+    success rate (ties: the higher mean final return, then the first listed)."""
+    candidates = []
+    for index in sorted(by_index):
+        slot = by_index[index]
+        candidates.append(
+            {
+                "overrides": slot["overrides"],
+                "mean_final_success_rate": float(np.mean(slot["success"])),
+                "mean_final_return": float(np.mean(slot["return"])),
+            }
+        )
+    best = max(
+        range(len(candidates)),
+        key=lambda i: (
+            candidates[i]["mean_final_success_rate"],
+            candidates[i]["mean_final_return"],
+            -i,
+        ),
+    )
+    return {"chosen": candidates[best]["overrides"], "candidates": candidates}
