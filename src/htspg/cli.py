@@ -459,15 +459,9 @@ def _demonstrations(args: argparse.Namespace) -> int:
 
     if args.demonstrations_command == "make":
         command = " ".join(["htspg", *sys.argv[1:]]) if sys.argv[1:2] == [args.command] else ""
-        demos = make_demonstrations(
-            args.out,
-            seed=args.seed,
-            max_steps=args.max_steps,
-            target_return=args.target_return,
-            window=args.window,
-            episodes=args.episodes,
-            command=command,
-        )
+        names = ("seed", "max_steps", "target_return", "window", "episodes")
+        values = {name: getattr(args, name) for name in names}
+        demos = make_demonstrations(args.out, command=command, **values)
         print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}", file=sys.stderr)
         _emit(demos.summary())
         return 0

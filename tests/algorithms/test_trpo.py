@@ -13,8 +13,8 @@ from dense_tasks import DenseReach
 from htspg.algorithms import TRPO, Sampler, make_algorithm
 from htspg.distributions import make_family
 from htspg.experiments.config import make_config
-from htspg.experiments.runner import train
 from htspg.experiments.store import load_checkpoint
+from htspg.experiments.training import train
 from htspg.policies import MLPLocation, Policy
 from htspg.trust_region import mean_kl
 

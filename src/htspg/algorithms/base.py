@@ -64,7 +64,11 @@ class Sampler:
 
     def estimate(self, theta: Array, xi: RolloutNoise) -> GradientEstimate:
         """Play ``xi`` under ``theta`` and return the eq. 9 gradient of every seed."""
-        batch = self.sample(theta, xi)
+        return self.gradient(theta, self.sample(theta, xi))
+
+    def gradient(self, theta: Array, batch: Batch) -> GradientEstimate:
+        """The eq. 9 gradient of every seed from ``batch`` (whose rewards may carry a
+        guidance term), checked finite."""
         grad = random_horizon_gradient(self.policy, theta, batch, self.gamma)
         check_finite("gradient estimate", grad)
         return GradientEstimate(grad, batch)

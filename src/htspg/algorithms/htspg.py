@@ -21,11 +21,10 @@ from htspg.algorithms.base import (
     IterationStats,
     Sampler,
     State,
-    check_finite,
     norms,
 )
 from htspg.errors import HtspgError
-from htspg.estimators import GradientEstimate, random_horizon_gradient
+from htspg.estimators import GradientEstimate
 from htspg.guidance import STATE_KEYS, Guidance, GuidanceSettings, guidance_state
 from htspg.params import check_interval, check_nonnegative, check_positive
 from htspg.rollout import Batch
@@ -92,11 +91,6 @@ class HTSPG(Algorithm):
             self._guidance = Guidance(GuidanceSettings(), sampler.task, demos.obs, demos.action)
         return self._guidance
 
-    def _estimate(self, sampler: Sampler, theta: Array, batch: Batch) -> GradientEstimate:
-        grad = random_horizon_gradient(sampler.policy, theta, batch, sampler.gamma)
-        check_finite("gradient estimate", grad)
-        return GradientEstimate(grad, batch)
-
     def guided_batches(
         self, state: State, sampler: Sampler, now: Batch, prev: Batch
     ) -> tuple[State, Batch, Batch]:
@@ -128,8 +122,8 @@ class HTSPG(Algorithm):
                 state, sampler, now_batch, sampler.sample(state["theta_prev"], xi_prev)
             )
             extra = {k: guided[k] for k in (*STATE_KEYS, "weight")}
-            now = self._estimate(sampler, state["theta"], now_batch_g)
-            prev = self._estimate(sampler, state["theta_prev"], prev_batch_g)
+            now = sampler.gradient(state["theta"], now_batch_g)
+            prev = sampler.gradient(state["theta_prev"], prev_batch_g)
             now = GradientEstimate(now.grad, now_batch)  # curves report the task's reward
         else:
             now = sampler.estimate(state["theta"], xi)

@@ -39,7 +39,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 import torch
@@ -52,6 +52,7 @@ from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import PEERS
 from htspg.experiments.runfolder import (
     RunResult,
+    TrainOptions,
     check_writable,
     eval_columns,
     final_summary,
@@ -183,14 +184,7 @@ class _Recorder:
         return steps < self.config.max_env_steps
 
 
-def train_peer(
-    config: TrainConfig,
-    out: Path | str = "runs",
-    *,
-    restart: bool = False,
-    progress: bool = True,
-    stream: TextIO | None = None,
-) -> RunResult:
+def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResult:
     """Train every seed of an ``sb3-ppo`` / ``sb3-sac`` config into its run folder.
 
     Seeds run one after another; a finished seed is reused, an unfinished one restarts.
@@ -201,7 +195,6 @@ def train_peer(
     sb3 = require_sb3()
     started = time.perf_counter()
     torch.set_num_threads(1)
-    out = Path(out)
     check_writable(out)
     task = make_task(config.env)
     folders = {
@@ -210,12 +203,13 @@ def train_peer(
     }
     summaries: dict[int, dict[str, Any]] = {}
     for seed, folder in folders.items():
-        done = None if restart else _finished_summary(config, folder)
+        done = None if options.restart else _finished_summary(config, folder)
         if done is not None:
             summaries[seed] = done
     pending = [s for s in config.seeds if s not in summaries]
     desc = f"{task.name} {config.algo}-{config.policy}"
-    bar = progress_bar(config.max_env_steps * len(pending), desc, "steps", progress, stream)
+    total = config.max_env_steps * len(pending)
+    bar = progress_bar(total, desc, "steps", options.progress, options.stream)
     try:
         for seed in pending:
             summaries[seed] = _train_seed(sb3, config, task, folders[seed], seed, bar)

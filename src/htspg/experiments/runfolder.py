@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
@@ -284,25 +283,28 @@ class RunResult:
         }
 
 
+@dataclass(frozen=True)
+class TrainOptions:
+    """How to train, besides what: start over or resume, and the progress bar."""
+
+    restart: bool = False
+    """ignore existing checkpoints and summaries, start every seed over"""
+    progress: bool = True
+    """show a progress bar"""
+    stream: TextIO | None = None
+    """where the progress bar goes (default stderr)"""
+
+
 class Trainer(Protocol):
     """What trains a config into run folders: the native runner, the SB3 trainer."""
 
-    def __call__(
-        self,
-        config: TrainConfig,
-        out: Path | str = "runs",
-        *,
-        restart: bool = False,
-        progress: bool = True,
-        stream: TextIO | None = None,
-    ) -> RunResult: ...
+    def __call__(self, config: TrainConfig, out: Path, options: TrainOptions) -> RunResult: ...
 
-
-TrainerFunction = Callable[..., RunResult]
 
 __all__ = [
     "FinishedRun",
     "RunResult",
+    "TrainOptions",
     "Trainer",
     "budget_used",
     "check_writable",

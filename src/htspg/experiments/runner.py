@@ -13,7 +13,7 @@ import copy
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 import torch
@@ -27,6 +27,7 @@ from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
 from htspg.experiments.evaluation import evaluate
 from htspg.experiments.runfolder import (
     RunResult,
+    TrainOptions,
     budget_used,
     check_writable,
     eval_columns,
@@ -230,23 +231,15 @@ def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> N
         )
 
 
-def train(
-    config: TrainConfig,
-    out: Path | str = "runs",
-    *,
-    restart: bool = False,
-    progress: bool = True,
-    stream: TextIO | None = None,
-) -> RunResult:
+def train(config: TrainConfig, out: Path, options: TrainOptions) -> RunResult:
     """Train every seed of ``config`` (an htspg algorithm); write, resume or reuse their run
     folders under ``out``."""
     config.validate()
     started = time.perf_counter()
     torch.set_num_threads(1)
-    out = Path(out)
     check_writable(out)
     comp = build(config)
-    runs = [SeedRun.open(config, comp, out, seed, restart) for seed in config.seeds]
+    runs = [SeedRun.open(config, comp, out, seed, options.restart) for seed in config.seeds]
     for run in runs:
         write_config(run.folder, config, run.seed, comp.task, comp.policy.num_params)
     pending = [r for r in runs if r.summary is None]
@@ -258,7 +251,8 @@ def train(
     else:
         total = sum(config.iterations - it for it in groups)  # one update per group iteration
     desc = f"{comp.task.name} {config.algo}-{config.policy}"
-    bar = progress_bar(total, desc, "steps" if config.max_env_steps else "it", progress, stream)
+    unit = "steps" if config.max_env_steps else "it"
+    bar = progress_bar(total, desc, unit, options.progress, options.stream)
     try:
         for _, group in sorted(groups.items()):
             GroupRun(config, comp, group, bar).run()

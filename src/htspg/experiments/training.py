@@ -13,7 +13,7 @@ from typing import TextIO
 from htspg.experiments import peers, runner
 from htspg.experiments.config import TrainConfig
 from htspg.experiments.learners import trainer_name
-from htspg.experiments.runfolder import RunResult, Trainer
+from htspg.experiments.runfolder import RunResult, Trainer, TrainOptions
 
 TRAINERS: dict[str, Trainer] = {"native": runner.train, "sb3": peers.train_peer}
 
@@ -29,7 +29,7 @@ def train(
     """Train every seed of ``config`` into run folders under ``out``; finished seeds are
     reused, interrupted ones resume (``restart``: start over)."""
     trainer = TRAINERS[trainer_name(config.validate().algo)]
-    return trainer(config, out, restart=restart, progress=progress, stream=stream)
+    return trainer(config, Path(out), TrainOptions(restart, progress, stream))
 
 
 __all__ = ["TRAINERS", "train"]
