@@ -62,8 +62,7 @@ def import_graph() -> dict[str, set[str]]:
     """Module → the htspg modules it imports."""
     modules = _modules()
     return {
-        name: _imports(ast.parse(path.read_text()), modules, name)
-        for name, path in modules.items()
+        name: _imports(ast.parse(path.read_text()), modules, name) for name, path in modules.items()
     }
 
 

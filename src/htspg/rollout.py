@@ -53,25 +53,30 @@ def draw_noise(
     *,
     gamma: float | None = None,
     horizon: int | None = None,
+    horizons: IntArray | None = None,
 ) -> RolloutNoise:
     """Draw a batch's randomness from each seed's generator, in a fixed order per seed.
 
-    Exactly one of ``gamma`` (random horizons, eq. 9) and ``horizon`` (every trajectory runs
-    ``horizon`` steps: evaluation, fixed-horizon estimators) must be given. Seed ``s`` draws
-    only from ``rngs[s]``, so its trajectories do not depend on the other seeds.
+    Exactly one of ``gamma`` (random horizons, eq. 9), ``horizon`` (every trajectory runs
+    ``horizon`` steps: evaluation, fixed-horizon estimators) and ``horizons`` (these last
+    time indices T, one per trajectory, seed by seed: another batch's, whose reset states and
+    action noise are drawn afresh) must be given. Seed ``s`` draws only from ``rngs[s]``, so
+    its trajectories do not depend on the other seeds.
     """
-    if (gamma is None) == (horizon is None):
-        raise ValueError("give exactly one of gamma and horizon")
-    states, horizons, noises = [], [], []
-    for rng in rngs:
+    if sum(x is not None for x in (gamma, horizon, horizons)) != 1:
+        raise ValueError("give exactly one of gamma, horizon and horizons")
+    states, t_maxes, noises = [], [], []
+    for s, rng in enumerate(rngs):
         states.append(task.initial_state(rng, batch_size))
         if gamma is not None:
             t_max = draw_horizons(rng, gamma, batch_size)
+        elif horizons is not None:
+            t_max = np.asarray(horizons[s * batch_size : (s + 1) * batch_size], dtype=np.int64)
         else:
             t_max = np.full(batch_size, horizon - 1, dtype=np.int64)
-        horizons.append(t_max)
+        t_maxes.append(t_max)
         noises.append(family.standard_noise(rng, (int(np.sum(t_max + 1)), task.act_dim)))
-    horizon_all = np.concatenate(horizons)
+    horizon_all = np.concatenate(t_maxes)
     lengths = horizon_all + 1
     offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     return RolloutNoise(

@@ -15,14 +15,18 @@ from htspg.algorithms import (
     HTSPG,
     RPG,
     Momentum,
+    Sampler,
     htspg_direction,
     make_algorithm,
     momentum_direction,
     rpg_update,
 )
 from htspg.algorithms.base import check_finite
+from htspg.distributions import make_family
+from htspg.envs import make_task
 from htspg.errors import HtspgError
 from htspg.estimators import GradientEstimate
+from htspg.policies import Policy, make_location
 from htspg.rollout import Batch
 
 BETA = 0.2
@@ -129,6 +133,10 @@ class ScriptedSampler:
         self.draws.append(xi)
         return xi
 
+    def redraw(self, xi: object) -> object:
+        """A fresh stand-in for ξ's reset states and noise under xi's horizons."""
+        return self.draw()
+
     def estimate(self, theta: np.ndarray, xi: object) -> GradientEstimate:
         """The next scripted estimate; records θ (copied) and ξ."""
         self.calls.append((theta.copy(), xi))
@@ -182,6 +190,23 @@ def test_htspg_iterations_are_pinned() -> None:
         htspg_direction(np.zeros((2, 2)), GRADS[0], GRADS[1], beta),
         [[0.2 - 0.8, -0.2 + 0.8], [0.4 - 1.6, 0.1]],
     )
+
+
+def test_independent_batches_share_the_horizons_and_redraw_the_rest() -> None:
+    """Algorithm 1 line 2: both batches of a pair have the same lengths T_k; the ablation
+    redraws only their reset states and action noise, from each seed's own stream."""
+    task = make_task("pendulum")  # random reset states, so a redraw shows in them
+    policy = Policy(make_family("cauchy"), make_location("mlp", 3, 1, (4,)), 0.5)
+    sampler = Sampler(task, policy, [np.random.default_rng(s) for s in (0, 1)], 8, 0.99)
+    xi = sampler.draw()
+    other = sampler.redraw(xi)
+    np.testing.assert_array_equal(other.horizon, xi.horizon)
+    np.testing.assert_array_equal(other.offset, xi.offset)
+    assert not np.array_equal(other.initial_state, xi.initial_state)
+    assert other.noise.shape == xi.noise.shape and not np.array_equal(other.noise, xi.noise)
+    alone = Sampler(task, policy, [np.random.default_rng(1)], 8, 0.99)
+    xi1 = alone.draw()
+    np.testing.assert_array_equal(alone.redraw(xi1).initial_state, other.initial_state[8:])
 
 
 def test_htspg_independent_batches_draws_twice() -> None:

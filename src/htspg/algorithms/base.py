@@ -58,6 +58,14 @@ class Sampler:
             return draw_noise(self.task, self.policy.family, self.rngs, size, horizon=horizon)
         return draw_noise(self.task, self.policy.family, self.rngs, size, gamma=self.gamma)
 
+    def redraw(self, xi: RolloutNoise) -> RolloutNoise:
+        """Fresh reset states and action noise for the trajectories of ``xi``, keeping their
+        horizons T (HT-SPG's independent-batches ablation: Algorithm 1 line 2 samples both
+        trajectories of a pair with the same length T_k)."""
+        return draw_noise(
+            self.task, self.policy.family, self.rngs, xi.batch_size, horizons=xi.horizon
+        )
+
     def sample(self, theta: Array, xi: RolloutNoise) -> Batch:
         """The trajectories of ``xi`` played under ``theta``."""
         return rollout(self.task, self.policy, theta, xi)

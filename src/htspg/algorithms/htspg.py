@@ -42,10 +42,11 @@ def htspg_direction(g_prev: Array, grad_now: Array, grad_prev: Array, beta: floa
 class HTSPG(Algorithm):
     """Heavy-Tailed Stochastic Policy Gradient (Algorithm 1, eq. 13–14).
 
-    Each iteration draws B trajectories at θ_k and B at θ_{k-1}. By default the two batches
-    share their randomness ξ_k — horizons, reset states and standardized action noise — so
-    that the difference term is small when θ_k is close to θ_{k-1} (the argument after eq.
-    15); ``independent_batches`` draws the second batch afresh instead (an ablation).
+        Each iteration draws B trajectories at θ_k and B at θ_{k-1}. By default the two batches
+        share their randomness ξ_k — horizons, reset states and standardized action noise — so
+        that the difference term is small when θ_k is close to θ_{k-1} (the argument after eq.
+        15); ``independent_batches`` draws the second batch's reset states and action noise afresh,
+    keeping the shared horizons T_k of Algorithm 1 line 2 (an ablation).
     """
 
     lr: float = 1e-5
@@ -53,7 +54,8 @@ class HTSPG(Algorithm):
     beta: float = 0.2
     """tracking parameter β ∈ (0, 1] of eq. 13 (the paper's example: 0.2)"""
     independent_batches: bool = False
-    """draw the batch at θ_{k-1} independently of the one at θ_k (an ablation)"""
+    """draw the batch at θ_{k-1} with its own reset states and action noise, the horizons
+    T_k shared (an ablation)"""
     guidance: float = 0.0
     """w_0, the initial weight of the discriminator reward −log D(s, a) added to the reward,
     decayed by LOGO's δ schedule (0: no guidance term; needs demonstrations)"""
@@ -114,7 +116,7 @@ class HTSPG(Algorithm):
     def iterate(self, state: State, sampler: Sampler) -> tuple[State, IterationStats]:
         """Two batches, the tracked direction of eq. 13, the step of eq. 14."""
         xi = sampler.draw()
-        xi_prev = sampler.draw() if self.independent_batches else xi
+        xi_prev = sampler.redraw(xi) if self.independent_batches else xi
         extra: State = {}
         if self.guidance:
             now_batch = sampler.sample(state["theta"], xi)
