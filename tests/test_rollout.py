@@ -313,3 +313,37 @@ def test_env_gets_clipped_actions_batch_keeps_unclipped(
 def _noise_index(xi: RolloutNoise, batch: Batch) -> np.ndarray:
     """Index into ``xi.noise`` of every recorded step."""
     return xi.offset[batch.trajectory] + batch.t
+
+
+def _two_trajectories(values: np.ndarray, lengths: list[int]) -> Batch:
+    """A one-seed batch of trajectories with the given lengths and per-step ``values`` as
+    rewards (only the layout matters to the within-trajectory sums)."""
+    n = int(sum(lengths))
+    traj = np.repeat(np.arange(len(lengths)), lengths)
+    t = np.concatenate([np.arange(k) for k in lengths])
+    return Batch(
+        num_seeds=1,
+        batch_size=len(lengths),
+        obs=np.zeros((n, 1)),
+        action=np.zeros((n, 1)),
+        reward=values,
+        t=t,
+        trajectory=traj,
+        seed=np.zeros(n, dtype=np.int64),
+        length=np.array(lengths, dtype=np.int64),
+        episode_return=np.bincount(traj, values),
+        terminated=np.zeros(len(lengths), dtype=bool),
+        events={},
+    )
+
+
+def test_a_huge_value_in_one_trajectory_leaves_the_others_sums_exact() -> None:
+    """Sums run inside each trajectory: [1, 1, 1 | 1e17, 1] gives [3, 2, 1 | 1e17 + 1, 1],
+    not [0, 0, 0, ...] as a difference of batch-wide sums would."""
+    values = np.array([1.0, 1.0, 1.0, 1e17, 1.0])
+    batch = _two_trajectories(values, [3, 2])
+    np.testing.assert_array_equal(batch.suffix_sums(values), [3.0, 2.0, 1.0, 1e17 + 1.0, 1.0])
+    np.testing.assert_array_equal(batch.prefix_sums(values), [1.0, 2.0, 3.0, 1e17, 1e17 + 1.0])
+    reversed_values = values[::-1].copy()  # the huge value first: the later trajectory's sums
+    batch = _two_trajectories(reversed_values, [2, 3])
+    np.testing.assert_array_equal(batch.prefix_sums(reversed_values), [1.0, 1e17 + 1, 1, 2, 3])

@@ -133,27 +133,27 @@ class Batch:
     def suffix_sums(self, values: Array) -> Array:
         """``Σ_{t' ≥ t} values_{t'}`` within each trajectory, at every step.
 
-        Computed seed by seed, so that a seed's sums never depend on which other seeds share
-        the batch.
+        Summed inside each trajectory, never as a difference of sums over the whole batch: a
+        huge value in one trajectory (an importance weight of 1e17, say) cannot then wipe out
+        another's, and a seed's sums never depend on the seeds beside it.
         """
-        out = np.empty_like(values)
-        lengths = self.length.reshape(self.num_seeds, self.batch_size)
-        for s, steps in enumerate(self.seed_slices()):
-            suffix = np.cumsum(values[steps][::-1])[::-1]
-            after = np.append(suffix, 0.0)[np.cumsum(lengths[s])]
-            out[steps] = suffix - np.repeat(after, lengths[s])
-        return out
+        table, inside = self._per_trajectory(values)
+        return np.cumsum(table[:, ::-1], axis=1)[:, ::-1][inside]
 
     def prefix_sums(self, values: Array) -> Array:
-        """``Σ_{t' ≤ t} values_{t'}`` within each trajectory, at every step (seed by seed)."""
-        out = np.empty_like(values)
-        lengths = self.length.reshape(self.num_seeds, self.batch_size)
-        for s, steps in enumerate(self.seed_slices()):
-            total = np.cumsum(values[steps])
-            starts = np.cumsum(lengths[s]) - lengths[s]
-            before = np.concatenate([[0.0], total])[starts]
-            out[steps] = total - np.repeat(before, lengths[s])
-        return out
+        """``Σ_{t' ≤ t} values_{t'}`` within each trajectory, at every step (summed inside
+        each trajectory, as :meth:`suffix_sums`)."""
+        table, inside = self._per_trajectory(values)
+        return np.cumsum(table, axis=1)[inside]
+
+    def _per_trajectory(self, values: Array) -> tuple[Array, NDArray[np.bool_]]:
+        """Per-step ``values`` as a ``[trajectories, longest]`` table padded with zeros (which
+        leave every sum exact), and the mask of its real steps."""
+        longest = int(self.length.max()) if len(self.length) else 0
+        inside = np.arange(longest) < self.length[:, None]
+        table = np.zeros(inside.shape)
+        table[inside] = values  # steps are laid out trajectory by trajectory, in time order
+        return table, inside
 
     def reward_to_go(self, discount: float) -> Array:
         """``Σ_{t' ≥ t} discount^{t'} r_{t'}`` within each trajectory, at every step.
