@@ -9,4 +9,4 @@ from htspg.envs import register_envs
 
 register_envs()
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
