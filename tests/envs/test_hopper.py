@@ -12,7 +12,8 @@ from gymnasium.utils import seeding
 
 from htspg.distributions import make_family
 from htspg.envs import ENV_IDS, TASKS, make_task
-from htspg.envs.hopper import SPARSE_THRESHOLD, SparseHopper, SparseHopperParams
+from htspg.envs.hopper import SparseHopper
+from htspg.envs.hopper_params import SPARSE_THRESHOLD, SparseHopperParams
 from htspg.policies import MLPLocation, Policy
 from htspg.rollout import draw_noise, rollout
 

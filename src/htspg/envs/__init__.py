@@ -20,7 +20,8 @@ from typing import Any
 import gymnasium as gym
 
 from htspg.envs.base import BatchedTask, BatchedTaskEnv, Transition
-from htspg.envs.hopper import SparseHopper, SparseHopperParams
+from htspg.envs.hopper import SparseHopper
+from htspg.envs.hopper_params import SparseHopperParams
 from htspg.envs.mario import Mario1D, MarioParams
 from htspg.envs.mountain_car import PathologicalMountainCar, PathologicalMountainCarParams
 from htspg.envs.pendulum import SparsePendulum, SparsePendulumParams
