@@ -400,6 +400,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
     from htspg.experiments.learners import PEERS
+    from htspg.experiments.tuned_values import load_tuned
 
     if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
         from htspg.experiments.peers import require_sb3
@@ -416,7 +417,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     if len(seeds) < 10:
         print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
     for fig in figures:
-        if not catalog.load_tuned(fig.name) and fig.name not in catalog.UNTUNED_FIGURES:
+        if not load_tuned(fig.name) and fig.name not in catalog.UNTUNED_FIGURES:
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name
         run_figure(fig, out, seeds=seeds, executor=executor, seeds_per_job=args.seeds_per_job)

@@ -14,18 +14,37 @@ from htspg.experiments.config import TrainConfig, make_config, parse_seeds
 @pytest.mark.parametrize(
     ("env", "expected"),
     [
-        ("mario", {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}),
-        ("pmc", {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}),
-        ("pendulum", {"sigma": 0.5, "location": "mlp", "lr": 1e-3, "iterations": 200}),
+        ("mario", {"sigma": 0.01, "batch_size": 16, "lr": 1e-5, "beta": 0.5}),
+        ("pmc", {"sigma": 0.5, "batch_size": 8, "lr": 2e-5, "beta": 0.5}),
+        ("pendulum", {"sigma": 0.5, "location": "mlp", "lr": 1e-3, "beta": 0.5}),
     ],
 )
 def test_defaults_depend_on_the_task(env: str, expected: dict[str, Any]) -> None:
-    """Each task has its documented scale, batch, budget and step size (docs/design.md §2, §4)."""
+    """Each task has its documented scale and batch, and trains by default with the
+    sparse-1d figure's tuned step size and its budget (docs/design.md §2, §4)."""
     config = make_config(env, "htspg", "cauchy")
     for key, value in expected.items():
         assert config.get(key) == value, key
-    assert (config.gamma, config.get("beta")) == (0.99, 0.2)
+    assert config.gamma == 0.99
+    assert (config.max_env_steps, config.eval_every_steps) == (1_000_000, 25_000)
     assert config.seeds == (0,)
+
+
+def test_train_defaults_are_the_figures_tuned_values() -> None:
+    """One source: `htspg train`'s defaults for an (env, algo, policy) of the sparse-1d
+    figure are that figure's tuned values; the task's own defaults are what tuning starts
+    from."""
+    from htspg.experiments.config import defaults_for
+    from htspg.experiments.tuned_values import tuned_values
+
+    for env, algo, policy in [("pmc", "rpg", "gaussian"), ("mario", "storm-pg", "gaussian")]:
+        chosen = tuned_values("sparse-1d", f"{env}/{algo}-{policy}")
+        assert chosen
+        config = make_config(env, algo, policy)
+        assert {k: config.get(k) for k in chosen} == chosen
+    assert defaults_for("mario", "htspg", "cauchy", tuned=False)["iterations"] == 300
+    assert "max_env_steps" not in defaults_for("mario", "htspg", "cauchy", tuned=False)
+    assert make_config("hopper", "htspg", "cauchy").max_env_steps == 0  # no figure: no budget
 
 
 def test_gymnasium_id_is_accepted_as_env() -> None:
@@ -38,7 +57,7 @@ def test_overrides_win_and_none_is_ignored() -> None:
     """A set value beats the task default; None (an unset CLI flag) falls back to it."""
     config = make_config("mario", "rpg", "gaussian", sigma=0.2, lr=None, batch_size=None)
     assert config.sigma == 0.2
-    assert config.get("lr") == 1e-5 and config.batch_size == 16
+    assert config.get("lr") == 1.0000000000000002e-06 and config.batch_size == 16  # tuned
     config = make_config("mario", "htspg", "cauchy", seeds=[3, 1], hidden=[8, 4])
     assert config.seeds == (3, 1) and config.hidden == (8, 4)
 
@@ -100,6 +119,16 @@ def test_bad_values_are_named(overrides: dict[str, Any], message: str) -> None:
         make_config("mario", "htspg", "cauchy", **overrides)
 
 
+def test_a_given_budget_or_schedule_replaces_the_default_one() -> None:
+    """--iterations alone means an iteration budget; --eval-every alone an iteration
+    schedule; both kinds given, both hold."""
+    config = make_config("mario", "rpg", "gaussian", iterations=50, eval_every=5)
+    assert (config.iterations, config.max_env_steps) == (50, 0)
+    assert (config.eval_every, config.eval_every_steps) == (5, 0)
+    both = make_config("mario", "rpg", "gaussian", iterations=50, max_env_steps=1000)
+    assert (both.iterations, both.max_env_steps, both.eval_every_steps) == (50, 1000, 25_000)
+
+
 def test_beta_one_is_allowed() -> None:
     """β = 1 (plain SGD on the estimate) lies in (0, 1]."""
     assert make_config("mario", "htspg", "cauchy", beta=1.0).get("beta") == 1.0
@@ -135,7 +164,7 @@ def test_family_params_by_family() -> None:
 def test_algorithm_params_are_nested_and_complete() -> None:
     """The config holds every hyperparameter of its algorithm, defaults filled in, and none
     of another's; the task's defaults that the algorithm does not take are left out."""
-    config = make_config("mario", "storm-pg", "gaussian", alpha=0.5)
+    config = make_config("mario", "storm-pg", "gaussian", alpha=0.5, lr=1e-5)
     assert config.algo_params == {
         "lr": 1e-5,
         "alpha": 0.5,

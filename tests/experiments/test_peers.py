@@ -21,6 +21,7 @@ from htspg.experiments.config import make_config  # noqa: E402
 from htspg.experiments.figures import Entry, Figure, summarize_figure  # noqa: E402
 from htspg.experiments.grid import Job  # noqa: E402
 from htspg.experiments.training import train  # noqa: E402
+from htspg.experiments.tuned_values import EVALUATIONS_PER_RUN  # noqa: E402
 
 SUMMARY_KEYS = {
     "seed",
@@ -59,7 +60,9 @@ def test_peer_configs_are_validated() -> None:
         make_config("mario", "sb3-sac", "cauchy", max_env_steps=100)
     assert make_config("mario", "sb3-ppo", "student-t", max_env_steps=100).policy == "student-t"
     with pytest.raises(HtspgError, match="step budget"):
-        make_config("mario", "sb3-ppo", "gaussian")
+        make_config("mario", "sb3-ppo", "gaussian", iterations=10)  # an iteration budget only
+    # a task with a figure gives every learner its step budget by default
+    assert make_config("mario", "sb3-ppo", "gaussian").max_env_steps == 1_000_000
     with pytest.raises(HtspgError, match="sb3-ppo"):  # the error lists the peers as choices
         make_config("mario", "sb3-dqn", "gaussian", max_env_steps=100)
 
@@ -195,7 +198,7 @@ def test_peers_heavy_tailed_figure_gives_ppo_three_families_at_the_1d_budgets() 
         ]
         for entry in fig.entries:
             assert entry.overrides["max_env_steps"] == steps
-            assert entry.overrides["eval_every_steps"] == steps // catalog.EVALUATIONS_PER_RUN
+            assert entry.overrides["eval_every_steps"] == steps // EVALUATIONS_PER_RUN
             if entry.algo == "htspg":  # the reference runs sparse-1d's tuned step size
                 assert entry.overrides["lr"] == tuned[f"{entry.env}/htspg-cauchy"]["chosen"]["lr"]
     assert catalog.with_peers(fig) is fig  # it has its peers already

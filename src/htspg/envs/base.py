@@ -89,8 +89,12 @@ class BatchedTask(ABC):
         renderable: ``htspg render`` can film it (needs a MuJoCo scene; default False).
 
     Run defaults (before the user's own values):
-        defaults: the task's default run values for every algorithm (TrainConfig fields).
+        defaults: the task's default run values for every algorithm (TrainConfig fields and
+            hyperparameters; a value an algorithm does not take is left out for it).
         algorithm_defaults: per algorithm, values that replace ``defaults`` for that one.
+        figure: the figure whose step budget and tuned values are the task's train defaults
+            (``sparse-1d`` for the 1-D tasks; empty: none), so that ``htspg train`` with its
+            defaults shows what the figure shows.
     """
 
     name: ClassVar[str]
@@ -120,6 +124,7 @@ class BatchedTask(ABC):
     renderable: ClassVar[bool] = False
     defaults: ClassVar[dict[str, Any]] = {}
     algorithm_defaults: ClassVar[dict[str, dict[str, Any]]] = {}
+    figure: ClassVar[str] = ""
 
     #: the task's parameters, an instance of ``Params`` (subclasses narrow the type)
     params: Any

@@ -68,6 +68,7 @@ class PathologicalMountainCar(BatchedTask):
     success_label = "success rate (far goal, 500)"
     # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
     suite = "sparse-1d"
+    figure = "sparse-1d"  # its tuned step sizes and budget are the train defaults
     # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
     # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}

@@ -66,6 +66,7 @@ class SparsePendulum(BatchedTask):
     success_label = "fraction of steps upright (±2°)"
     # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
     suite = "sparse-1d"
+    figure = "sparse-1d"  # its tuned step sizes and budget are the train defaults
     # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
     # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"}

@@ -8,9 +8,7 @@ one), scored on tuning seeds 100–104, which are never reported.
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 from htspg.distributions import family_names
@@ -18,8 +16,8 @@ from htspg.envs import TASKS
 from htspg.experiments.config import defaults_for
 from htspg.experiments.figures import Entry, Figure
 from htspg.experiments.learners import PEERS
+from htspg.experiments.tuned_values import budget_values, load_tuned
 
-TUNED_DIR = Path(__file__).parent / "tuned"
 TUNING_SEEDS = tuple(range(100, 105))
 REPORT_SEEDS = tuple(range(10))
 #: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
@@ -34,7 +32,6 @@ PPO_FAMILIES = {
 #: ``hopper-snapshots`` trains for a number of iterations (the paper's 400), not steps
 SNAPSHOT_ITERATIONS = 400
 SNAPSHOT_QUICK_ITERATIONS = 40
-EVALUATIONS_PER_RUN = 40
 SIGMAS = (0.01, 0.05, 0.1)
 FAMILY_LABELS = {
     "gaussian": "Gaussian",
@@ -56,12 +53,7 @@ def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, 
     """The step budget of a task (environment steps simulated per seed, all batches, the same
     for every entry of a panel), an iteration cap it never reaches, evaluations spaced by
     steps."""
-    steps = int(TASKS[env].budget * (quick_factor(env, figure_name) if quick else 1.0))
-    return {
-        "max_env_steps": steps,
-        "iterations": 1_000_000,
-        "eval_every_steps": steps // EVALUATIONS_PER_RUN,
-    }
+    return budget_values(TASKS[env], quick_factor(env, figure_name) if quick else 1.0)
 
 
 def entry_key(entry: Entry) -> str:
@@ -87,7 +79,7 @@ def _sparse_entries(env: str) -> list[Entry]:
 
 
 def _parametrization_entries() -> list[Entry]:
-    base = defaults_for("mario", "htspg", "cauchy")
+    base = defaults_for("mario", "htspg", "cauchy", tuned=False)
     entries = []
     for sigma in SIGMAS:
         # gradients scale like 1/σ², so the step size does too
@@ -290,18 +282,14 @@ UNTUNED_FIGURES = ("headline", "peers-heavy-tailed")
 
 def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
     """Six candidate settings for an entry: its step size, and β or α where it has one."""
-    lr = entry.overrides.get("lr") or defaults_for(entry.env, entry.algo, entry.policy)["lr"]
+    # the task's untuned default: tuning must not start from its own earlier result
+    untuned = defaults_for(entry.env, entry.algo, entry.policy, tuned=False)
+    lr = entry.overrides.get("lr") or untuned["lr"]
     if entry.algo in ("htspg", "momentum"):
         return [{"lr": lr * m, "beta": b} for b in (0.2, 0.5) for m in (1 / 3, 1, 3)]
     if entry.algo == "storm-pg":
         return [{"lr": lr * m, "alpha": a} for a in (0.5, 0.9) for m in (1 / 3, 1, 3)]
     return [{"lr": lr * m} for m in (1 / 10, 1 / 3, 1, 3, 10, 30)]
-
-
-def load_tuned(name: str) -> dict[str, Any]:
-    """The stored tuning result of a figure (empty when it has not been tuned)."""
-    path = TUNED_DIR / f"{name}.json"
-    return json.loads(path.read_text()) if path.exists() else {}
 
 
 def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:

@@ -8,7 +8,9 @@ docstring under it; an algorithm's hyperparameter is a field of that algorithm's
 ``config.json`` keys all come from there.
 
 Defaults, later ones winning: the field defaults; the task's (``defaults`` and
-``algorithm_defaults`` on the task class in :mod:`htspg.envs`); the values a user sets.
+``algorithm_defaults`` on the task class in :mod:`htspg.envs`); where the task names a figure,
+that figure's step budget and tuned values (:mod:`htspg.experiments.tuned_values`); the values
+a user sets.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from htspg.envs import TASKS, canonical_env_name
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError, choice_error
 from htspg.experiments.learners import learner_names, params_class
+from htspg.experiments.tuned_values import budget_values, tuned_values
 from htspg.params import (
     build,
     check_choice,
@@ -53,7 +56,7 @@ class TrainConfig:
     seeds: tuple[int, ...] = (0,)
     """the seeds, e.g. 0-9 or 0,3,5; they step together, each with its own random streams"""
     iterations: int = 300
-    """parameter updates per seed"""
+    """parameter updates per seed (given alone, it replaces a default step budget)"""
     max_env_steps: int = 0
     """stop a seed at the first iteration that brings its simulated environment steps to at
     least this many (0: no step budget, only the iterations)"""
@@ -70,7 +73,8 @@ class TrainConfig:
     hidden: tuple[int, ...] = (64, 64)
     """hidden layer sizes of the MLP location, e.g. 64,64"""
     eval_every: int = 10
-    """evaluate the policy every this many iterations (and after the last)"""
+    """evaluate the policy every this many iterations, and after the last (given alone, it
+    replaces a default schedule by steps)"""
     eval_every_steps: int = 0
     """if > 0, evaluate instead whenever a seed's simulated steps cross a multiple of this"""
     eval_episodes: int = 20
@@ -174,11 +178,18 @@ def run_fields() -> list[str]:
     return [f.name for f in fields(TrainConfig) if f.name not in NESTED]
 
 
-def defaults_for(env: str, algo: str, policy: str) -> dict[str, Any]:
+def defaults_for(env: str, algo: str, policy: str, tuned: bool = True) -> dict[str, Any]:
     """The task's default values for this (env, algo, policy), before the user's own; a value
-    that the algorithm does not take (e.g. a task's η for TRPO) is left out."""
-    task = TASKS[canonical_env_name(env)]
+    that the algorithm does not take (e.g. a task's η for TRPO) is left out.
+
+    Where the task names a figure, its budget and its tuned values for this (env, algo,
+    policy) come on top (``tuned=False``: the task's own defaults only, as tuning needs)."""
+    env = canonical_env_name(env)
+    task = TASKS[env]
     values = {**task.defaults, **task.algorithm_defaults.get(algo, {})}
+    if tuned and task.figure:
+        values.update(budget_values(task))
+        values.update(tuned_values(task.figure, f"{env}/{algo}-{policy}"))
     known = {*run_fields(), *_algo_names(algo), *_family_names(policy)}
     return {k: v for k, v in values.items() if k in known}
 
@@ -217,6 +228,14 @@ def make_config(
         }
     _check_names(algo, policy, given)
     values = {**defaults_for(env, algo, policy), **given}
+    # A budget or an evaluation schedule the user gives replaces the default one of the
+    # other kind: --iterations 50 alone means 50 iterations, not "or the figure's steps".
+    for chosen, alternative in (
+        ("iterations", "max_env_steps"),
+        ("eval_every", "eval_every_steps"),
+    ):
+        if chosen in given and alternative not in given:
+            values[alternative] = 0
     algo_names, family = _algo_names(algo), _family_names(policy)
     run = {k: v for k, v in values.items() if k in run_fields()}
     for key in ("seeds", "hidden"):

@@ -21,6 +21,7 @@ from htspg.experiments.config import make_config
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
 from htspg.experiments.store import write_json
+from htspg.experiments.tuned_values import TUNED_DIR
 
 
 def tuning_jobs(
@@ -80,7 +81,7 @@ def tune(
         "score": "mean final success rate over the tuning seeds (ties: mean final return)",
         "entries": entries,
     }
-    write_json(write_to or catalog.TUNED_DIR / f"{name}.json", record)
+    write_json(write_to or TUNED_DIR / f"{name}.json", record)
     return record
 
 
