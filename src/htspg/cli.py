@@ -293,23 +293,30 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``htspg`` console script."""
+    from htspg.experiments.stopping import RunStopped, handle_signals
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    command = {
+        "train": _train,
+        "evaluate": _evaluate,
+        "plot": _plot,
+        "list": _list,
+        "reproduce": _reproduce,
+        "render": _render,
+        "tune": _tune,
+        "demonstrations": _demonstrations,
+        "sweep": _sweep,
+    }[args.command]
     try:
-        return {
-            "train": _train,
-            "evaluate": _evaluate,
-            "plot": _plot,
-            "list": _list,
-            "reproduce": _reproduce,
-            "render": _render,
-            "tune": _tune,
-            "demonstrations": _demonstrations,
-            "sweep": _sweep,
-        }[args.command](args)
+        with handle_signals():
+            return command(args)
     except HtspgError as exc:
         print(f"htspg: error: {exc}", file=sys.stderr)
         return 2
+    except RunStopped as stop:
+        print(f"htspg: {stop.message()}", file=sys.stderr)
+        return stop.exit_status
     except KeyboardInterrupt:
         print("htspg: interrupted; run the same command again to resume", file=sys.stderr)
         return 130

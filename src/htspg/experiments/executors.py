@@ -25,9 +25,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import TYPE_CHECKING, Any, ClassVar, TextIO
 
 from htspg.errors import HtspgError, choice_error
+from htspg.experiments.stopping import forwarding, requested
 
 if TYPE_CHECKING:
     from htspg.experiments.grid import Job
@@ -44,11 +46,15 @@ ORPHAN_CHECK_SECONDS = 0.5
 
 
 def init_worker() -> None:
-    """Make this process single-threaded: env variables for libraries not loaded yet, torch."""
+    """Make this process single-threaded (env variables for libraries not loaded yet, torch)
+    and stop its runs cleanly on SIGTERM, SIGINT or its parent's SIGUSR1."""
     os.environ.update(SINGLE_THREAD_ENV)
     import torch
 
+    from htspg.experiments.stopping import install_in_worker
+
     torch.set_num_threads(1)
+    install_in_worker()
 
 
 def init_pool_worker() -> None:
@@ -72,13 +78,24 @@ def run_job(job: Job, progress: bool = False) -> dict[str, Any]:
     """Train one job here; return ``{"status", "result" | "error", "wall_s"}`` as plain data.
 
     A user error (:class:`HtspgError`) or a bug fails the job, not the sweep: the error text
-    (with the traceback for a bug) comes back for the report.
+    (with the traceback for a bug) comes back for the report. A run stopped on a signal comes
+    back ``stopped`` (checkpointed; the same command resumes it).
     """
+    from htspg.experiments.stopping import RunStopped, requested
     from htspg.experiments.training import train
 
     started = time.perf_counter()
     try:
+        if requested() is not None:
+            raise RunStopped(requested() or 15, "before it started")
         result = train(job.config, job.out, progress=progress).to_json()
+    except RunStopped as stop:
+        return {
+            "status": "stopped",
+            "error": stop.message(),
+            "signum": stop.signum,
+            "wall_s": time.perf_counter() - started,
+        }
     except HtspgError as exc:
         return {"status": "failed", "error": str(exc), "wall_s": time.perf_counter() - started}
     except Exception:
@@ -103,11 +120,19 @@ class JobResult:
     result: dict[str, Any] | None = None
     error: str | None = None
     wall_s: float = 0.0
+    signum: int | None = None
 
     @classmethod
     def from_data(cls, job: Job, data: dict[str, Any]) -> JobResult:
         """From the plain dict :func:`run_job` returns."""
-        return cls(job, data["status"], data.get("result"), data.get("error"), data["wall_s"])
+        return cls(
+            job,
+            data["status"],
+            data.get("result"),
+            data.get("error"),
+            data["wall_s"],
+            data.get("signum"),
+        )
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -182,6 +207,7 @@ class Executor(ABC):
         if todo:
             for i, result in self._execute(todo, report, progress).items():
                 results[i] = result
+        _raise_if_stopped(results)
         missing = [jobs[i].label for i, r in enumerate(results) if r is None]
         if missing:
             raise HtspgError(f"the {self.name} executor returned no result for {missing}")
@@ -212,7 +238,22 @@ class InProcessExecutor(Executor):
         for i, job in todo:
             out[i] = JobResult.from_data(job, run_job(job, progress=progress))
             report(out[i])
+            if out[i].status == "stopped":
+                break
         return out
+
+
+def _raise_if_stopped(results: Sequence[JobResult | None]) -> None:
+    """A sweep asked to stop ends once its running jobs have checkpointed: raise
+    :class:`~htspg.experiments.stopping.RunStopped` saying how many."""
+    from htspg.experiments.stopping import RunStopped, requested
+
+    stopped = [r for r in results if r is not None and r.status == "stopped"]
+    signum = requested() or next((r.signum for r in stopped if r.signum), None)
+    if signum is None and not stopped:
+        return
+    unfinished = sum(1 for r in results if r is None or r.status == "stopped")
+    raise RunStopped(signum or 15, f"with {unfinished} job(s) unfinished, checkpointed")
 
 
 @contextmanager
@@ -264,18 +305,12 @@ class ProcessExecutor(Executor):
                 ) as pool:
                     futures = {pool.submit(run_job, job): i for i, job in pending.items()}
                     try:
-                        for future in as_completed(futures):
-                            i = futures[future]
-                            try:
-                                data = future.result()
-                            except BrokenProcessPool:
-                                continue
-                            out[i] = JobResult.from_data(pending.pop(i), data)
-                            report(out[i])
+                        with forwarding(partial(_signal_workers, pool)):
+                            self._collect(futures, pending, out, report)
                     except BaseException:
                         _terminate(pool)
                         raise
-                if not pending or attempt == self.max_retries:
+                if not pending or attempt == self.max_retries or requested() is not None:
                     break
                 if progress:
                     print(
@@ -284,12 +319,41 @@ class ProcessExecutor(Executor):
                         file=sys.stderr,
                         flush=True,
                     )
+        if requested() is not None:
+            return out  # the jobs not run stay unfinished; the same command resumes them
         for i, job in pending.items():
             out[i] = JobResult(
                 job, "failed", error=f"worker died {self.max_retries + 1} times running it"
             )
             report(out[i])
         return out
+
+    @staticmethod
+    def _collect(
+        futures: dict[Any, int],
+        pending: dict[int, Job],
+        out: dict[int, JobResult],
+        report: Callable[[JobResult], None],
+    ) -> None:
+        """Gather the results of the pool's futures as they finish (a dead worker's job
+        stays pending, for the retry)."""
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                data = future.result()
+            except BrokenProcessPool:
+                continue
+            out[i] = JobResult.from_data(pending.pop(i), data)
+            report(out[i])
+
+
+def _signal_workers(pool: ProcessPoolExecutor) -> None:
+    """Forward a stop request to the pool's workers (each checkpoints and returns)."""
+    from htspg.experiments.stopping import FORWARD_SIGNAL
+
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        with suppress(ProcessLookupError, OSError):
+            os.kill(process.pid, FORWARD_SIGNAL)
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:
@@ -384,17 +448,14 @@ class RayExecutor(Executor):
             jobs = dict(todo)
             out: dict[int, JobResult] = {}
             waiting = list(refs)
-            while waiting:
-                ready, waiting = ray.wait(waiting, num_returns=1)
-                for ref in ready:
-                    i = refs[ref]
-                    try:
-                        data = ray.get(ref)
-                    except ray.exceptions.RayError as exc:
-                        data = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
-                        data["wall_s"] = 0.0
-                    out[i] = JobResult.from_data(jobs[i], data)
-                    report(out[i])
+            # a stop: Ray's cancel interrupts each running task (SIGINT in its worker, whose
+            # handler checkpoints the run) and drops the queued ones
+            with forwarding(lambda: [ray.cancel(ref, force=False) for ref in waiting]):
+                while waiting:
+                    ready, waiting = ray.wait(waiting, num_returns=1)
+                    for ref in ready:
+                        out[refs[ref]] = JobResult.from_data(jobs[refs[ref]], _ray_result(ray, ref))
+                        report(out[refs[ref]])
             return out
         except BaseException:
             for ref in waiting:
@@ -404,6 +465,16 @@ class RayExecutor(Executor):
         finally:
             if started_here:
                 ray.shutdown()
+
+
+def _ray_result(ray: Any, ref: Any) -> dict[str, Any]:
+    """A finished Ray task's :func:`run_job` data; a task cancelled by a stop is ``stopped``,
+    one that died otherwise ``failed``."""
+    try:
+        return dict(ray.get(ref))
+    except ray.exceptions.RayError as exc:
+        status = "stopped" if requested() is not None else "failed"
+        return {"status": status, "error": f"{type(exc).__name__}: {exc}", "wall_s": 0.0}
 
 
 def _ray_task(job: Job) -> dict[str, Any]:

@@ -57,12 +57,14 @@ from htspg.experiments.runfolder import (
     eval_columns,
     final_summary,
     finished_summary,
+    locked,
     progress_bar,
     progress_columns,
     run_dir,
     write_config,
     written_by,
 )
+from htspg.experiments.stopping import RunStopped, requested
 from htspg.experiments.store import write_json, write_progress
 
 #: the SB3 class behind each peer name
@@ -177,6 +179,10 @@ class _Recorder:
             if "episode" in info:  # SB3's Monitor wrapper reports each finished episode
                 self.trajectories += 1
                 self.episode_returns.append(float(info["episode"]["r"]))
+        if requested() is not None:  # SB3's runs are not checkpointed: the seed restarts
+            raise RunStopped(
+                requested() or 15, f"in {self.folder} (an SB3 peer's seed restarts from step 0)"
+            )
         steps = int(self.model.num_timesteps)
         every = self.config.eval_every_steps or self.config.max_env_steps
         if steps >= self.config.max_env_steps or steps // every > self.reported // every:
@@ -202,19 +208,20 @@ def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResu
         for seed in config.seeds
     }
     summaries: dict[int, dict[str, Any]] = {}
-    for seed, folder in folders.items():
-        done = None if options.restart else _finished_summary(config, folder)
-        if done is not None:
-            summaries[seed] = done
-    pending = [s for s in config.seeds if s not in summaries]
-    desc = f"{task.name} {config.algo}-{config.policy}"
-    total = config.max_env_steps * len(pending)
-    bar = progress_bar(total, desc, "steps", options.progress, options.stream)
-    try:
-        for seed in pending:
-            summaries[seed] = _train_seed(sb3, config, task, folders[seed], seed, bar)
-    finally:
-        bar.close()
+    with locked(folders.values()):
+        for seed, folder in folders.items():
+            done = None if options.restart else _finished_summary(config, folder)
+            if done is not None:
+                summaries[seed] = done
+        pending = [s for s in config.seeds if s not in summaries]
+        desc = f"{task.name} {config.algo}-{config.policy}"
+        total = config.max_env_steps * len(pending)
+        bar = progress_bar(total, desc, "steps", options.progress, options.stream)
+        try:
+            for seed in pending:
+                summaries[seed] = _train_seed(sb3, config, task, folders[seed], seed, bar)
+        finally:
+            bar.close()
     return RunResult(
         config, out, [summaries[s] for s in config.seeds], time.perf_counter() - started
     )

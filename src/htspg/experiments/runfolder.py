@@ -11,8 +11,11 @@ check read them through it.
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
+from collections.abc import Iterable, Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
@@ -22,11 +25,19 @@ import numpy as np
 from htspg import __version__
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
-from htspg.errors import HtspgError
+from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments.config import TrainConfig, make_config, make_policy, run_fields
 from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import params_class, trainer_name
-from htspg.experiments.store import CHECKPOINT_NAME, load_checkpoint, read_json, write_json
+from htspg.experiments.store import (
+    CHECKPOINT_NAME,
+    load_checkpoint,
+    read_json,
+    read_seed,
+    read_summary,
+    way_out,
+    write_json,
+)
 from htspg.params import params_of
 from htspg.policies import Policy
 
@@ -66,6 +77,49 @@ def check_writable(out: Path) -> None:
         ) from exc
 
 
+LOCK_NAME = ".htspg.lock"
+
+
+@contextmanager
+def locked(folders: Iterable[Path]) -> Iterator[None]:
+    """Hold every run folder's lock for the block, so that no second process writes into it.
+
+    The lock is an ``flock`` on ``<folder>/.htspg.lock``, which also names its holder (process
+    id and host). The operating system releases it when the holder exits, however it ends, so
+    the lock of a killed process is taken over without a word. A folder another process holds
+    is an error naming that process.
+    """
+    with ExitStack() as stack:
+        for folder in folders:
+            stack.enter_context(_lock(folder))
+        yield
+
+
+@contextmanager
+def _lock(folder: Path) -> Iterator[None]:
+    import fcntl
+    import socket
+
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").split()
+            who = f"process {holder[0]} on {holder[1]}" if len(holder) >= 2 else "another process"
+            raise HtspgError(
+                f"run folder {folder} is in use by {who}; wait for it to finish, or stop it "
+                "(the same command then resumes the run)"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # closing releases the flock
+
+
 def write_config(
     folder: Path, config: TrainConfig, seed: int, task: BatchedTask, num_params: int
 ) -> None:
@@ -96,12 +150,22 @@ def config_from_json(raw: dict[str, Any]) -> TrainConfig:
 
 
 def read_config(folder: Path) -> TrainConfig:
-    """The :class:`TrainConfig` a seed folder was trained with."""
+    """The :class:`TrainConfig` a seed folder was trained with; a config.json that cannot be
+    read or is not a run configuration raises an error naming it and the way out."""
     path = folder / "config.json"
     raw = read_json(path)
     if not isinstance(raw, dict) or not {"env", "algo", "policy", "seed"} <= set(raw):
-        raise HtspgError(f"{path} is not an htspg run configuration")
-    return config_from_json(raw)
+        raise DamagedFileError(
+            path, "it is not an htspg run configuration (env, algo, policy, seed)", way_out(path)
+        )
+    try:
+        return config_from_json(raw)
+    except (KeyError, TypeError, ValueError) as exc:  # valid JSON, but not of a config
+        raise DamagedFileError(
+            path, f"its values are not a run configuration ({exc!r})", way_out(path)
+        ) from exc
+    except HtspgError as exc:  # a value this htspg does not take: say which file holds it
+        raise HtspgError(f"{path}: {exc}") from exc
 
 
 def seed_dirs(path: Path) -> list[Path]:
@@ -117,7 +181,7 @@ def seed_dirs(path: Path) -> list[Path]:
 def final_params(folder: Path) -> np.ndarray:
     """The parameters a run ended with (summary.json), or stands at (its checkpoint)."""
     if (folder / "summary.json").exists():
-        summary = read_json(folder / "summary.json")
+        summary = read_summary(folder / "summary.json")
         if "theta" in summary:
             return np.asarray(summary["theta"], dtype=np.float64)
     if (folder / CHECKPOINT_NAME).exists():
@@ -228,20 +292,20 @@ def written_by(config: TrainConfig, folder: Path) -> bool:
 
 
 def finished_summary(config: TrainConfig, folder: Path) -> dict[str, Any] | None:
-    """The summary of a seed finished by this configuration at this budget, else None."""
-    summary_path = folder / "summary.json"
-    if not summary_path.exists() or not written_by(config, folder):
+    """The summary of a seed finished by this configuration at this budget, else None.
+
+    A summary.json or progress.csv that cannot be read, or a summary that is not of the
+    iteration the progress table ends at, is not finished: the seed is handed to its
+    trainer, which resumes or reports it, instead of being reused as it is.
+    """
+    if not (folder / "summary.json").exists() or not written_by(config, folder):
         return None
     try:
-        summary = read_json(summary_path)
+        _, summary = read_seed(folder)
     except HtspgError:
         return None
-    if not isinstance(summary, dict):
-        return None
-    iterations, steps = summary.get("iterations"), summary.get("env_steps")
-    if not (isinstance(iterations, int) and isinstance(steps, int)):
-        return None
-    return summary if budget_used(config, iterations, steps) else None
+    assert summary is not None
+    return summary if budget_used(config, summary["iterations"], summary["env_steps"]) else None
 
 
 def progress_bar(total: int, desc: str, unit: str, enabled: bool, stream: TextIO | None) -> Any:
@@ -315,6 +379,7 @@ __all__ = [
     "final_summary",
     "finished_summary",
     "load_run",
+    "locked",
     "progress_bar",
     "progress_columns",
     "read_config",

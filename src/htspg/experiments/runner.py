@@ -23,6 +23,7 @@ from htspg.demos import DEFAULT_PATH, Demonstrations
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
+from htspg.experiments import stopping
 from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
 from htspg.experiments.evaluation import evaluate
 from htspg.experiments.runfolder import (
@@ -32,6 +33,7 @@ from htspg.experiments.runfolder import (
     check_writable,
     eval_columns,
     final_summary,
+    locked,
     progress_bar,
     progress_columns,
     run_dir,
@@ -239,6 +241,17 @@ def train(config: TrainConfig, out: Path, options: TrainOptions) -> RunResult:
     torch.set_num_threads(1)
     check_writable(out)
     comp = build(config)
+    with locked(
+        run_dir(out, comp.task.name, config.algo, config.policy, s, config.tag)
+        for s in config.seeds
+    ):
+        return _train_locked(config, out, options, comp, started)
+
+
+def _train_locked(
+    config: TrainConfig, out: Path, options: TrainOptions, comp: Components, started: float
+) -> RunResult:
+    """:func:`train` with every seed's run folder locked."""
     runs = [SeedRun.open(config, comp, out, seed, options.restart) for seed in config.seeds]
     for run in runs:
         write_config(run.folder, config, run.seed, comp.task, comp.policy.num_params)
@@ -289,13 +302,21 @@ class GroupRun:
         self.t0 = self.last_save = time.perf_counter()
 
     def run(self) -> None:
-        """Iterate until every member is finished."""
-        if self.members[0].iteration == 0:
+        """Iterate until every member is finished, or until a stop is requested: then every
+        member is checkpointed at the last whole iteration and :class:`RunStopped` raised."""
+        if self.members[0].iteration == 0 and not self.members[0].rows:
             self._evaluate_start()
         k = self.members[0].iteration
         while self.members:
             k += 1
-            self.state, stats = self.comp.algorithm.iterate(self.state, self.sampler)
+            streams = [r.rngs["train"].bit_generator.state for r in self.members]
+            try:
+                with stopping.abortable():  # the update writes nothing; its draws are put back
+                    self.state, stats = self.comp.algorithm.iterate(self.state, self.sampler)
+            except stopping.Aborted:
+                for run, before in zip(self.members, streams, strict=True):
+                    run.rngs["train"].bit_generator.state = before
+                self._stop(k - 1)
             elapsed = time.perf_counter() - self.t0
             for i, run in enumerate(self.members):
                 run.record(k, stats, i, self.state, self.comp.task, self.wall0[run.seed] + elapsed)
@@ -307,6 +328,19 @@ class GroupRun:
             if done.any():
                 self._finish(done)
             self._checkpoint_if_due(k)
+            if stopping.requested() is not None and self.members:
+                self._stop(k)
+
+    def _stop(self, k: int) -> None:
+        """Checkpoint every member at iteration ``k`` and raise :class:`RunStopped`."""
+        for run in self.members:
+            run.save(self.config, self.columns)
+        folders = sorted({str(r.folder.parent) for r in self.members})
+        seeds = ",".join(str(r.seed) for r in self.members)
+        signum = stopping.requested() or 15
+        raise stopping.RunStopped(
+            signum, f"at iteration {k} of seeds {seeds} (checkpointed in {', '.join(folders)})"
+        )
 
     def _evaluate_start(self) -> None:
         """Iteration 0's row: the initial policy's evaluation."""

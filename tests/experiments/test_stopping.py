@@ -1,0 +1,183 @@
+"""Stopping on SIGTERM / SIGINT: a checkpoint, one line, the conventional exit status, and a
+resume to exactly the numbers of an uninterrupted run; two processes on one run folder."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from htspg.cli import main
+from htspg.experiments import runfolder
+
+#: a run whose first checkpoint (iteration 20) comes early and whose remaining 130
+#: iterations take seconds even on a quiet machine, so that a signal sent as soon as the
+#: checkpoint appears reaches it mid-training
+TRAIN = [
+    "train", "--env", "pendulum", "--algo", "htspg", "--policy", "cauchy", "--seeds", "0-1",
+    "--iterations", "150", "--batch-size", "4", "--hidden", "16,16", "--eval-every", "50",
+    "--eval-episodes", "2", "--final-eval-episodes", "4", "--checkpoint-every", "20",
+]  # fmt: skip
+FOLDER = ("pendulum", "htspg-cauchy")
+WAIT_S = 300.0
+
+
+def _without_wall(folder: Path) -> tuple[list[list[str]], dict]:
+    with open(folder / "progress.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    wall = rows[0].index("wall_s")
+    summary = json.loads((folder / "summary.json").read_text())
+    summary.pop("wall_s")
+    return [r[:wall] + r[wall + 1 :] for r in rows], summary
+
+
+def _start(out: Path, argv: list[str] = TRAIN) -> subprocess.Popen[str]:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "htspg.cli", *argv, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
+def _wait_for(path: Path, proc: subprocess.Popen[str]) -> None:
+    """Until ``path`` exists (the run is under way); no fixed sleep, so a loaded machine
+    only makes it slower."""
+    deadline = time.monotonic() + WAIT_S
+    while not path.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("uninterrupted")
+    assert main([*TRAIN, "--out", str(out)]) == 0
+    return out.joinpath(*FOLDER)
+
+
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_checkpoints_says_where_and_resumes_exactly(
+    signum: int, status: int, tmp_path: Path, uninterrupted: Path
+) -> None:
+    """The run stops at a whole iteration with a checkpoint of every seed, one stderr line
+    naming the signal, where it stopped and how to resume, and status 128 + signal; the
+    same command then ends with the uninterrupted run's numbers."""
+    proc = _start(tmp_path)
+    folder = tmp_path.joinpath(*FOLDER)
+    _wait_for(folder / "seed_1" / "checkpoint.npz", proc)
+    proc.send_signal(signum)  # at whatever moment of an iteration: each must do
+    _, err = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == status, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"htspg: stopped by {signal.Signals(signum).name} at iteration")
+    assert "run the same command again to resume" in last and "Traceback" not in err
+    for seed in ("seed_0", "seed_1"):
+        assert (folder / seed / "checkpoint.npz").exists()
+        assert not (folder / seed / "summary.json").exists()
+    resumed = _start(tmp_path)
+    _, err = resumed.communicate(timeout=WAIT_S)
+    assert resumed.returncode == 0, err
+    for seed in ("seed_0", "seed_1"):
+        assert _without_wall(folder / seed) == _without_wall(uninterrupted / seed)
+
+
+def test_a_second_signal_stops_at_once(tmp_path: Path) -> None:
+    """The first signal asks; the second ends the process with its default action."""
+    script = (
+        "import os, signal, time\n"
+        "from htspg.experiments.stopping import handle_signals, requested\n"
+        "with handle_signals():\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    assert requested() == signal.SIGTERM\n"
+        "    print('asked', flush=True)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    time.sleep(30)\n"
+        "print('not reached')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == -signal.SIGTERM and done.stdout == "asked\n"
+
+
+def test_a_sweep_stopped_with_sigterm_checkpoints_every_job_and_continues(
+    tmp_path: Path,
+) -> None:
+    """SIGTERM to a process-pool sweep's parent: it forwards the stop, every running job
+    checkpoints, the sweep exits 143; the same command then finishes every job with the
+    numbers an uninterrupted sweep gets."""
+    grid = {
+        "envs": "pendulum", "algos": "htspg", "policies": ["cauchy", "gaussian"],
+        "seeds": "0", "seeds_per_job": 1,
+        "common": {"iterations": 150, "batch_size": 4, "hidden": [16, 16], "eval_every": 50,
+                   "eval_episodes": 2, "final_eval_episodes": 4, "checkpoint_every": 20},
+    }  # fmt: skip
+    path = tmp_path / "grid.json"
+    path.write_text(json.dumps(grid))
+    sweep = ["sweep", str(path), "--executor", "process", "--workers", "2"]
+    reference = tmp_path / "reference"
+    assert main([*sweep, "--out", str(reference)]) == 0
+    out = tmp_path / "stopped"
+    proc = _start(out, sweep)
+    for policy in ("cauchy", "gaussian"):
+        _wait_for(out / "pendulum" / f"htspg-{policy}" / "seed_0" / "checkpoint.npz", proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1].startswith("htspg: stopped by SIGTERM")
+    for policy in ("cauchy", "gaussian"):
+        folder = out / "pendulum" / f"htspg-{policy}" / "seed_0"
+        assert (folder / "checkpoint.npz").exists() or (folder / "summary.json").exists()
+    resumed = _start(out, sweep)
+    _, err = resumed.communicate(timeout=WAIT_S)
+    assert resumed.returncode == 0, err
+    for policy in ("cauchy", "gaussian"):
+        rel = Path("pendulum", f"htspg-{policy}", "seed_0")
+        assert _without_wall(out / rel) == _without_wall(reference / rel)
+
+
+def test_a_second_process_on_a_run_folder_is_told_who_holds_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """While one process holds a run folder, `train` into it exits 2 naming that process."""
+    argv = ["train", "--env", "mario", "--algo", "rpg", "--policy", "gaussian",
+            "--iterations", "3", "--out", str(tmp_path)]  # fmt: skip
+    folder = runfolder.run_dir(tmp_path, "mario", "rpg", "gaussian", 0)
+    with runfolder.locked([folder]):
+        assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"in use by process {os.getpid()}" in err
+    assert not (folder / "summary.json").exists()
+    assert main(argv) == 0  # released
+
+
+def test_the_lock_of_a_killed_process_is_taken_over(tmp_path: Path) -> None:
+    """A holder killed with SIGKILL leaves its lock file behind; the next run takes it."""
+    folder = runfolder.run_dir(tmp_path, "mario", "rpg", "gaussian", 0)
+    script = (
+        "import sys, time\n"
+        "from pathlib import Path\n"
+        "from htspg.experiments.runfolder import locked\n"
+        "with locked([Path(sys.argv[1])]):\n"
+        "    print('held', flush=True)\n"
+        "    time.sleep(60)\n"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", script, str(folder)], stdout=subprocess.PIPE, text=True
+    )
+    assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+    holder.kill()
+    holder.wait()
+    assert (folder / runfolder.LOCK_NAME).exists()
+    with runfolder.locked([folder]):
+        pid, _ = (folder / runfolder.LOCK_NAME).read_text().split()
+    assert int(pid) == os.getpid()
