@@ -16,6 +16,7 @@ show`` reads it.
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 import time
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from htspg.atomic import atomic_write_bytes, atomic_write_text
 from htspg.errors import HtspgError
 
 Array = NDArray[np.float64]
@@ -94,13 +96,15 @@ class Demonstrations:
         }
 
     def save(self, path: Path | str) -> tuple[Path, Path]:
-        """Write ``path`` (.npz, provenance inside) and the provenance beside it (.json)."""
+        """Write ``path`` (.npz, provenance inside) and the provenance beside it (.json),
+        atomically: a full disk is one clear error and leaves the old files whole."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in ARRAYS}
-        np.savez_compressed(path, **arrays, provenance=np.array(json.dumps(self.provenance)))
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays, provenance=np.array(json.dumps(self.provenance)))
+        atomic_write_bytes(path, buf.getvalue())
         side = path.with_suffix(".json")
-        side.write_text(json.dumps(self.provenance, indent=2) + "\n")
+        atomic_write_text(side, json.dumps(self.provenance, indent=2) + "\n")
         return path, side
 
     @classmethod

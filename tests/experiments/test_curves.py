@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from htspg.errors import HtspgError
 from htspg.experiments.curves import last_eval_steps, load_curves, load_metric
 from htspg.experiments.store import write_json, write_progress
 
@@ -25,8 +26,16 @@ def _seed(folder: Path, evals: list[tuple[float, float]], summary: bool = True) 
         )  # fmt: skip
         rows.append({"iteration": 2 * k + 1, "env_steps": steps + 5.0})
     write_progress(folder / "progress.csv", rows, COLUMNS)
-    if summary:
-        write_json(folder / "summary.json", {"final_success_rate": evals[-1][1]})
+    if summary:  # of the iteration the table ends at, as the trainers write it
+        last = rows[-1]
+        write_json(
+            folder / "summary.json",
+            {
+                "final_success_rate": evals[-1][1],
+                "iterations": last["iteration"],
+                "env_steps": int(last["env_steps"]),
+            },
+        )
 
 
 @pytest.fixture
@@ -49,7 +58,7 @@ def test_load_curves_puts_every_seed_on_one_grid(config_dir: Path) -> None:
     assert x0.tolist() == [0.0, 50.0, 100.0] and y0.tolist() == [0.0, 0.5, 1.0]
     assert x1.tolist() == [0.0, 40.0, 80.0] and y1.tolist() == [0.0, 0.25, 0.75]
     assert load_curves(config_dir, "HT-SPG (Cauchy)").label == "HT-SPG (Cauchy)"
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(HtspgError, match="no seed_"):
         load_curves(config_dir / "seed_2")
 
 

@@ -5,13 +5,15 @@ The statistics over these arrays are in :mod:`htspg.stats`; the figures in :mod:
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from htspg.experiments.store import read_json, read_progress
+from htspg.errors import HtspgError
+from htspg.experiments.store import read_seed
 
 Array = NDArray[np.float64]
 
@@ -28,22 +30,60 @@ class SeedCurves:
     raw: list[tuple[Array, Array]]  # per seed: (env_steps, eval success) of every evaluation
 
 
-def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 101) -> SeedCurves:
+def seed_folders(config_dir: Path) -> list[Path]:
+    """The ``seed_*`` folders of a configuration that have a progress table (a seed folder
+    without one has not started)."""
+    return sorted(p for p in Path(config_dir).glob("seed_*") if (p / "progress.csv").exists())
+
+
+def evaluation_rows(
+    folder: Path, column: str = "eval_success_rate"
+) -> tuple[list[dict], dict | None]:
+    """A seed's progress rows that have ``column`` (its evaluations) and its summary (None
+    while unfinished), checked as :func:`~htspg.experiments.store.read_seed` does; a table
+    without an evaluation is an error too."""
+    rows, summary = read_seed(folder)
+    evaluated = [r for r in rows if r.get(column) is not None]
+    if not evaluated:
+        raise HtspgError(f"{Path(folder) / 'progress.csv'} has no row with {column}")
+    return evaluated, summary
+
+
+def load_curves(
+    config_dir: Path,
+    label: str | None = None,
+    grid_points: int = 101,
+    seeds: Iterable[Path] | None = None,
+    on_skip: Callable[[Path, str], None] | None = None,
+) -> SeedCurves:
     """Read every ``seed_*`` of a configuration folder and put its evaluations on one grid.
 
     A seed's value at ``x`` steps is its latest evaluation at or before ``x`` simulated
     environment steps (all batches counted). The grid ends at the smallest final step count
     over the seeds, so every seed covers all of it.
+
+    ``seeds`` are the seed folders to read (default: :func:`seed_folders`). A seed whose files
+    cannot be read, or whose summary.json is not of the iteration its progress.csv ends at,
+    raises an :class:`~htspg.errors.HtspgError`; with ``on_skip`` it is left out instead and
+    ``on_skip`` gets its folder and the error's line (a sweep stays plottable).
     """
-    seed_dirs = sorted(p for p in Path(config_dir).glob("seed_*") if (p / "progress.csv").exists())
-    if not seed_dirs:
-        raise FileNotFoundError(f"no seed_*/progress.csv under {config_dir}")
-    tables = []
-    for d in seed_dirs:
-        rows = [
-            r for r in read_progress(d / "progress.csv") if r.get("eval_success_rate") is not None
-        ]
+    folders = seed_folders(config_dir) if seeds is None else sorted(seeds)
+    if not folders:
+        raise HtspgError(f"no seed_*/progress.csv under {config_dir}")
+    tables, summaries = [], []
+    for d in folders:
+        try:
+            rows, summary = evaluation_rows(d)
+        except HtspgError as exc:
+            if on_skip is None:
+                raise
+            on_skip(d, str(exc))
+            continue
         tables.append(rows)
+        if summary is not None:
+            summaries.append(summary)
+    if not tables:
+        raise HtspgError(f"no seed under {config_dir} can be read")
     end = min(rows[-1]["env_steps"] for rows in tables)
     steps = np.linspace(0.0, end, grid_points)
     success = np.empty((len(tables), grid_points))
@@ -56,7 +96,6 @@ def load_curves(config_dir: Path, label: str | None = None, grid_points: int = 1
         success[i] = y[idx]
         returns[i] = np.array([r["eval_mean_return"] for r in rows])[idx]
         raw.append((x, y))
-    summaries = [read_json(d / "summary.json") for d in seed_dirs if (d / "summary.json").exists()]
     return SeedCurves(label or Path(config_dir).name, steps, success, returns, summaries, raw)
 
 
@@ -68,8 +107,8 @@ def load_metric(
     point). Returns the grid and ``[n_seeds, grid_points]`` values."""
     steps = np.linspace(0.0, end, grid_points)
     values = []
-    for d in sorted(p for p in Path(config_dir).glob("seed_*") if (p / "progress.csv").exists()):
-        rows = [r for r in read_progress(d / "progress.csv") if r.get(column) is not None]
+    for d in seed_folders(config_dir):
+        rows, _ = evaluation_rows(d, column)
         x = np.array([r["env_steps"] for r in rows])
         idx = np.maximum(np.searchsorted(x, steps, side="right") - 1, 0)
         values.append(np.array([r[column] for r in rows], dtype=np.float64)[idx])
@@ -80,7 +119,8 @@ def last_eval_steps(config_dir: Path) -> float:
     """The smallest, over seeds, of the step count at a seed's last evaluation."""
     ends = []
     for d in sorted(Path(config_dir).glob("seed_*")):
-        rows = read_progress(d / "progress.csv")
-        rows = [r for r in rows if r.get("eval_mean_return") is not None]
+        rows, _ = evaluation_rows(d, "eval_mean_return")
         ends.append(float(rows[-1]["env_steps"]))
+    if not ends:
+        raise HtspgError(f"no seed_* folder under {config_dir}")
     return min(ends)

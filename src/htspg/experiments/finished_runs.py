@@ -1,22 +1,45 @@
-"""Looking at finished runs: evaluating their policies afresh and plotting their curves."""
+"""Looking at finished runs: evaluating their policies afresh and plotting their curves.
+
+A seed folder that cannot be read (a damaged config.json, summary.json, progress.csv or
+checkpoint, or a summary that disagrees with its progress table) is skipped with one warning
+line naming the file and the way out, and the others go on: a sweep of hundreds of runs stays
+usable because of one bad file. Only when nothing is left is it an error.
+"""
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from htspg.errors import HtspgError
 from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.evaluation import evaluate
 from htspg.experiments.runfolder import load_run, read_config, seed_dirs
 
+Warn = Callable[[str], None]
 
-def evaluate_run_dir(path: Path, episodes: int, seed: int) -> list[dict[str, Any]]:
-    """Evaluate the final policy of every seed folder under ``path`` on fresh episodes."""
-    results = []
+
+def warn_stderr(message: str) -> None:
+    """Print ``htspg: warning: message`` as one line on stderr."""
+    print(f"htspg: warning: {message}", file=sys.stderr)
+
+
+def evaluate_run_dir(
+    path: Path, episodes: int, seed: int, warn: Warn = warn_stderr
+) -> list[dict[str, Any]]:
+    """Evaluate the final policy of every seed folder under ``path`` on fresh episodes; a
+    seed folder that cannot be read is skipped with a ``warn`` line."""
+    results, skipped = [], []
     for folder in seed_dirs(path):
-        run = load_run(folder)
+        try:
+            run = load_run(folder)
+        except HtspgError as exc:
+            skipped.append((folder, str(exc)))
+            continue
         rng = [np.random.default_rng(seed)]
         ev = evaluate(run.task, run.policy, run.theta[None], rng, episodes)
         results.append(
@@ -28,21 +51,56 @@ def evaluate_run_dir(path: Path, episodes: int, seed: int) -> list[dict[str, Any
                 **{f"{k}_rate": float(v[0]) for k, v in ev.events.items()},
             }
         )
+    _report_skipped(path, skipped, bool(results), "evaluate", warn)
     return results
 
 
-def plot_dir(path: Path, out: Path | None, statistic: str) -> Path:
-    """Plot every configuration (folder of seed folders) under ``path``, one panel per task."""
+def plot_dir(path: Path, out: Path | None, statistic: str, warn: Warn = warn_stderr) -> Path:
+    """Plot every configuration (folder of seed folders) under ``path``, one panel per task;
+    a seed folder that cannot be read is left out with a ``warn`` line."""
     from htspg.experiments.figures import task_panel
     from htspg.plots import plot_learning_curves
 
-    config_dirs = sorted({folder.parent for folder in seed_dirs(path)})
+    skipped: list[tuple[Path, str]] = []
+    configs: dict[Path, tuple[str, list[Path]]] = {}
+    for folder in seed_dirs(path):
+        try:
+            env = read_config(folder).env
+        except HtspgError as exc:
+            skipped.append((folder, str(exc)))
+            continue
+        if (folder / "progress.csv").exists():  # without one the seed has not started
+            configs.setdefault(folder.parent, (env, []))[1].append(folder)
     panels: dict[str, list[SeedCurves]] = {}
-    for d in config_dirs:
-        env = read_config(next(iter(sorted(d.glob("seed_*"))))).env
-        panels.setdefault(env, []).append(load_curves(d, d.name))
+    for d, (env, seeds) in sorted(configs.items()):
+        try:
+            curves = load_curves(
+                d, d.name, seeds=seeds, on_skip=lambda f, why: skipped.append((f, why))
+            )
+        except HtspgError:  # every seed of this configuration was left out (and reported)
+            continue
+        panels.setdefault(env, []).append(curves)
+    if not panels and not skipped:
+        raise HtspgError(f"nothing to plot under {path}: no seed folder has a progress.csv yet")
+    _report_skipped(path, skipped, bool(panels), "plot", warn)
     target = out or path / "curves.png"
     plot_learning_curves(
         [task_panel(env, env, curves) for env, curves in panels.items()], target, statistic
     )
     return target
+
+
+def _report_skipped(
+    path: Path, skipped: list[tuple[Path, str]], anything_left: bool, what: str, warn: Warn
+) -> None:
+    """Warn of each skipped seed folder; with nothing left, raise one error instead (just
+    the reason when a single seed folder was asked for)."""
+    if not anything_left and len(skipped) == 1:
+        raise HtspgError(skipped[0][1])
+    for folder, reason in skipped:
+        warn(f"skipping {folder}: {reason}")
+    if not anything_left:
+        raise HtspgError(
+            f"nothing to {what} under {path}: all {len(skipped)} seed folders were skipped "
+            "(see the warnings above)"
+        )

@@ -16,7 +16,7 @@ import numpy as np
 
 from htspg.experiments.curves import last_eval_steps, load_metric
 from htspg.experiments.runfolder import load_run
-from htspg.experiments.store import read_json
+from htspg.experiments.store import atomic_write_text, read_summary
 from htspg.plots import plot_metric_curves
 from htspg.rollout import draw_noise, rollout
 from htspg.stats import cluster_interval
@@ -68,8 +68,10 @@ def hopper_outputs(
             "|---|---|---|---|\n" + "\n".join(lines) + "\n\n"
             f"Frames: {report['strip_png']}\n"
         )
-        with open(out / f"{name}.md", "a") as f:
-            f.write(table)
+        # the table is written before (figures.run_figure): append to it, atomically, so a
+        # full disk leaves the table as it was rather than cut in the middle of a row
+        md = out / f"{name}.md"
+        atomic_write_text(md, (md.read_text() if md.exists() else "") + table)
     return report
 
 
@@ -80,7 +82,7 @@ def survival(config_dir: Path, episodes: int) -> dict[str, Any]:
     for folder in sorted(config_dir.glob("seed_*")):
         run = load_run(folder)
         task, policy = run.task, run.policy
-        iterations.append(int(read_json(folder / "summary.json")["iterations"]))
+        iterations.append(read_summary(folder / "summary.json")["iterations"])
         rng = np.random.default_rng([run.config.seeds[0], 7])
         xi = draw_noise(task, policy.family, [rng], episodes, horizon=task.max_episode_steps)
         lengths.append(rollout(task, policy, run.theta[None], xi).length.astype(np.float64))
