@@ -41,7 +41,9 @@ SMALL: dict[str, Any] = {
         "final_eval_episodes": 5,
     },
 }
-#: long enough (a few seconds a job) to kill a worker mid-run, checkpointing often
+#: long enough (2-3 s a job on a quiet machine, longer under load) that a kill sent as soon
+#: as the first checkpoint (iteration 5) appears lands mid-run even when the test process
+#: itself is descheduled for a second; checkpointing often
 LONG: dict[str, Any] = {
     "name": "long",
     "envs": ["pmc"],
@@ -50,7 +52,7 @@ LONG: dict[str, Any] = {
     "seeds": [0, 1],
     "seeds_per_job": 1,
     "common": {
-        "iterations": 80,
+        "iterations": 400,
         "batch_size": 8,
         "eval_every": 20,
         "eval_episodes": 4,
@@ -286,7 +288,8 @@ def test_killed_sweep_command_leaves_no_workers_and_resumes(
     finally:
         driver.kill()
         driver.wait(timeout=30)
-    _wait_for(lambda: not any(_alive(pid) for pid in workers), 10, "orphaned workers to exit")
+    # the orphans' watchdog polls every 0.5 s; a loaded machine may take far longer to run it
+    _wait_for(lambda: not any(_alive(pid) for pid in workers), 120, "orphaned workers to exit")
     assert main([*command, "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["counts"]["failed"] == 0 and report["counts"]["done"] >= 1
