@@ -45,6 +45,14 @@ def _defaults_epilog() -> str:
         for algo, extra in task.algorithm_defaults.items():
             more = ", ".join(f"{k}={v}" for k, v in extra.items())
             lines.append(f"  {name + ' ' + algo:<10} {more}")
+    figures = sorted({task.figure for task in TASKS.values() if task.figure})
+    for figure in figures:
+        names = ", ".join(n for n, t in TASKS.items() if t.figure == figure)
+        lines.append(
+            f"  then, for {names}: the {figure} figure's step budget (max_env_steps, "
+            f"eval_every_steps) and its tuned values for the (env, algo, policy), from "
+            f"src/htspg/experiments/tuned/{figure}.json; --iterations alone replaces the budget"
+        )
     lines.append(
         "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
     )
