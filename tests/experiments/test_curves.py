@@ -69,3 +69,40 @@ def test_load_metric_and_last_eval_steps(config_dir: Path) -> None:
     steps, values = load_metric(config_dir, "eval_length", end, grid_points=3)
     np.testing.assert_array_equal(steps, [0.0, 40.0, 80.0])
     np.testing.assert_array_equal(values, [[100.0, 100.0, 101.0], [100.0, 101.0, 102.0]])
+
+
+def test_a_damaged_seed_is_an_error_or_left_out_when_asked(config_dir: Path) -> None:
+    """Strict by default (a figure's seeds are all or nothing); with on_skip the damaged
+    seed is left out, its folder and the error's line handed to on_skip."""
+    progress = config_dir / "seed_1" / "progress.csv"
+    progress.write_bytes(b"\x00\xffgarbage")
+    with pytest.raises(HtspgError, match=rf"cannot read {progress}: it is not text"):
+        load_curves(config_dir)
+    skipped: list[tuple[Path, str]] = []
+    curves = load_curves(config_dir, grid_points=3, on_skip=lambda f, why: skipped.append((f, why)))
+    assert curves.success.shape == (1, 3) and len(curves.summaries) == 1  # seed 0 alone
+    assert [(f.name, why.split(":")[0]) for f, why in skipped] == [
+        ("seed_1", f"cannot read {progress}")
+    ]
+
+
+def test_a_summary_that_disagrees_with_its_table_is_left_out(config_dir: Path) -> None:
+    """seed_0's summary says a later iteration than its table ends at: not mixed in."""
+    summary = config_dir / "seed_0" / "summary.json"
+    write_json(summary, {"final_success_rate": 1.0, "iterations": 9, "env_steps": 900})
+    with pytest.raises(HtspgError, match="disagree"):
+        load_curves(config_dir)
+    skipped: list[Path] = []
+    curves = load_curves(config_dir, on_skip=lambda f, why: skipped.append(f))
+    assert skipped == [config_dir / "seed_0"] and curves.summaries == []
+    (config_dir / "seed_1" / "progress.csv").write_text("")
+    with pytest.raises(HtspgError, match="no seed under .* can be read"):
+        load_curves(config_dir, on_skip=lambda f, why: None)
+
+
+def test_a_table_without_evaluations_is_an_error(config_dir: Path) -> None:
+    write_progress(
+        config_dir / "seed_1" / "progress.csv", [{"iteration": 1, "env_steps": 5}], COLUMNS
+    )
+    with pytest.raises(HtspgError, match="has no row with eval_success_rate"):
+        load_curves(config_dir)

@@ -23,6 +23,7 @@ from typing import Any, Protocol, TextIO
 import numpy as np
 
 from htspg import __version__
+from htspg.atomic import NO_ROOM, write_error
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
@@ -72,6 +73,8 @@ def check_writable(out: Path) -> None:
         with tempfile.NamedTemporaryFile(dir=out, prefix=".htspg-write-test-"):
             pass
     except OSError as exc:
+        if exc.errno in NO_ROOM:  # writable, but full: freeing space is the way out too
+            raise write_error(out, exc) from exc
         raise HtspgError(
             f"output folder {out} is not writable ({exc.strerror}); choose another --out"
         ) from exc

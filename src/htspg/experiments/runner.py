@@ -10,6 +10,7 @@ resumed as separate groups.
 from __future__ import annotations
 
 import copy
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ from htspg.algorithms import Algorithm, Sampler
 from htspg.demos import DEFAULT_PATH, Demonstrations
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
-from htspg.errors import HtspgError
+from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments import stopping
 from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
 from htspg.experiments.evaluation import evaluate
@@ -41,8 +42,10 @@ from htspg.experiments.runfolder import (
 )
 from htspg.experiments.store import (
     CHECKPOINT_NAME,
+    atomic_write_text,
     load_checkpoint,
-    read_json,
+    progress_text,
+    read_summary,
     save_checkpoint,
     write_json,
     write_progress,
@@ -139,10 +142,37 @@ class SeedRun:
             wall_s=meta["wall_s"],
             rows=meta["rows"],
         )
-        summary = folder / "summary.json"
-        if budget_used(config, run.iteration, run.env_steps) and summary.exists():
-            run.summary = read_json(summary)
+        if budget_used(config, run.iteration, run.env_steps):
+            run.summary = run.written_summary(progress_columns(comp.task))
         return run
+
+    def written_summary(self, columns: list[str]) -> dict[str, Any] | None:
+        """The summary.json of a seed whose checkpoint has used its budget, its progress.csv
+        made to match the checkpoint; None when the summary is missing, cannot be read or is
+        of another iteration (the seed was stopped, or a write failed, between its final
+        checkpoint and its summary): the seed is then finished again from the checkpoint,
+        which writes that summary exactly, the checkpoint keeping the final evaluation's
+        stream unused."""
+        path = self.folder / "summary.json"
+        if not path.exists():
+            return None
+        try:
+            summary = read_summary(path)
+        except DamagedFileError as exc:
+            _note(f"{path} is damaged ({exc.problem}); writing it anew from {CHECKPOINT_NAME}")
+            return None
+        if (summary["iterations"], summary["env_steps"]) != (self.iteration, self.env_steps):
+            return None
+        progress = self.folder / "progress.csv"
+        text = progress_text(self.rows, columns)
+        try:
+            intact = progress.read_bytes() == text.encode()
+        except OSError:
+            intact = False
+        if not intact:  # the checkpoint holds every row: the table is rewritten exactly
+            _note(f"{progress} does not match {CHECKPOINT_NAME}; writing it anew from it")
+            atomic_write_text(progress, text)
+        return summary
 
     @classmethod
     def _start(
@@ -211,6 +241,11 @@ class SeedRun:
         self.state = {key: value[i] for key, value in state.items()}
 
 
+def _note(message: str) -> None:
+    """One ``htspg: note:`` line on stderr: a run folder repaired on the way."""
+    print(f"htspg: note: {message}", file=sys.stderr)
+
+
 def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> None:
     """A checkpoint resumes only the configuration that wrote it, within the iterations."""
     old, new = meta.get("fingerprint") or {}, config.fingerprint()
@@ -255,6 +290,11 @@ def _train_locked(
     runs = [SeedRun.open(config, comp, out, seed, options.restart) for seed in config.seeds]
     for run in runs:
         write_config(run.folder, config, run.seed, comp.task, comp.policy.num_params)
+    unwritten = [
+        r for r in runs if r.summary is None and budget_used(config, r.iteration, r.env_steps)
+    ]
+    if unwritten:  # at their budget, their summary lost: finish them again, training nothing
+        finalize(config, comp, unwritten, progress_columns(comp.task))
     pending = [r for r in runs if r.summary is None]
     groups: dict[int, list[SeedRun]] = {}
     for run in pending:

@@ -35,21 +35,18 @@ PROGRESS_KEYS = ("iteration", "env_steps")
 def way_out(path: Path) -> str:
     """What to do about a run-folder file that cannot be read ("" for other files).
 
-    The advice is what works today: the runner rewrites config.json on every train, while a
-    finished seed whose summary.json or progress.csv is lost is trained over.
+    The same train command writes each of them anew: config.json every time, summary.json and
+    progress.csv of a finished seed from its checkpoint (an SB3 peer's seed, which has none,
+    is trained over).
     """
     path = Path(path)
-    over = (
-        f"delete {path.parent} and run the same htspg train command again to train that seed over"
+    if path.name not in RUN_FILES:
+        return ""
+    source = "" if path.name == "config.json" else f" from {CHECKPOINT_NAME}"
+    return (
+        f"run the same htspg train command again to write it anew{source}, or delete "
+        f"{path.parent} to train that seed over"
     )
-    if path.name == "config.json":
-        return (
-            "run the same htspg train command again to write it anew (the run resumes from "
-            f"its checkpoint), or {over}"
-        )
-    if path.name in RUN_FILES:
-        return f"{over} (or run that command with --restart to start all its seeds over)"
-    return ""
 
 
 def write_json(path: Path, obj: Any) -> None:
