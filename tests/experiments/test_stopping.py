@@ -181,3 +181,27 @@ def test_the_lock_of_a_killed_process_is_taken_over(tmp_path: Path) -> None:
     with runfolder.locked([folder]):
         pid, _ = (folder / runfolder.LOCK_NAME).read_text().split()
     assert int(pid) == os.getpid()
+
+
+def test_a_lock_that_cannot_be_written_is_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run folder on a read-only file system: the lock's refusal names the file and the
+    way out (the open is refused as a read-only mount refuses it; root writes anywhere)."""
+    import errno
+
+    from htspg.errors import HtspgError
+
+    folder = tmp_path / "seed_0"
+    lock = folder / runfolder.LOCK_NAME
+    real_open = os.open
+
+    def refuse(path: str | os.PathLike[str], *args: object, **kwargs: object) -> int:
+        if Path(path) == lock:
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
+        return real_open(path, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(os, "open", refuse)
+    with pytest.raises(HtspgError, match=f"cannot write {lock}: Read-only.*another --out"):
+        with runfolder.locked([folder]):
+            pass

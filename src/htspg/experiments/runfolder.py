@@ -23,7 +23,7 @@ from typing import Any, Protocol, TextIO
 import numpy as np
 
 from htspg import __version__
-from htspg.atomic import NO_ROOM, write_error
+from htspg.atomic import NO_ROOM, make_dirs, write_error
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
@@ -103,9 +103,12 @@ def _lock(folder: Path) -> Iterator[None]:
     import fcntl
     import socket
 
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    make_dirs(folder, path)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise write_error(path, exc) from exc
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -116,8 +119,11 @@ def _lock(folder: Path) -> Iterator[None]:
                 f"run folder {folder} is in use by {who}; wait for it to finish, or stop it "
                 "(the same command then resumes the run)"
             ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+        except OSError as exc:
+            raise write_error(path, exc) from exc
         yield
     finally:
         os.close(fd)  # closing releases the flock
