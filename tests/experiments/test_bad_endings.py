@@ -11,7 +11,6 @@ with one warning line and go on with the others.
 
 from __future__ import annotations
 
-import csv
 import errno
 import json
 import os
@@ -22,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from run_numbers import numbers_of_run
 
 from htspg.cli import main
 from htspg.experiments import runner
@@ -75,16 +75,6 @@ def _one_line(err: str) -> str:
     return err.rstrip("\n").split("\r")[-1].strip()
 
 
-def _without_wall(folder: Path) -> tuple[list[list[str]], dict[str, Any]]:
-    """progress.csv (as written) and summary.json, wall_s dropped: the numbers of a run."""
-    with open(folder / "progress.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    wall = rows[0].index("wall_s")
-    summary = json.loads((folder / "summary.json").read_text())
-    summary.pop("wall_s")
-    return [r[:wall] + r[wall + 1 :] for r in rows], summary
-
-
 def _check_readable(out: Path) -> None:
     """Every run file under ``out`` reads; no temporary file is left."""
     assert sorted(out.rglob("*.tmp")) == []
@@ -107,7 +97,7 @@ def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _assert_same_numbers(out: Path, whole: Path) -> None:
     for seed in SEEDS:
-        assert _without_wall(_folder(out, seed)) == _without_wall(_folder(whole, seed))
+        assert numbers_of_run(_folder(out, seed)) == numbers_of_run(_folder(whole, seed))
 
 
 class _FullDisk:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import csv
-import json
 import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from run_numbers import numbers_of_run
 
 from htspg.cli import main
 
@@ -43,15 +44,6 @@ SEEDS = ("seed_0", "seed_1")
 def _rows(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
-
-
-def _without_wall(folder: Path) -> tuple[list[list[str]], dict]:
-    with open(folder / "progress.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    wall = rows[0].index("wall_s")
-    summary = json.loads((folder / "summary.json").read_text())
-    summary.pop("wall_s")
-    return [r[:wall] + r[wall + 1 :] for r in rows], summary
 
 
 def _command(out: Path) -> list[str]:
@@ -89,7 +81,7 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(tmp_path: Path) -> None
     clean_out = tmp_path / "clean"
     assert main([*TRAIN, "--out", str(clean_out)]) == 0
     for seed in SEEDS:
-        assert _without_wall(folder / seed) == _without_wall(
+        assert numbers_of_run(folder / seed) == numbers_of_run(
             clean_out / "pmc" / "htspg-cauchy" / seed
         )
         # the rerun resumed rather than restarted: rows up to the checkpoint kept their wall_s

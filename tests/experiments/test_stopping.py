@@ -3,7 +3,6 @@ resume to exactly the numbers of an uninterrupted run; two processes on one run 
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -13,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from run_numbers import numbers_of_run
 
 from htspg.cli import main
 from htspg.experiments import runfolder
@@ -27,15 +27,6 @@ TRAIN = [
 ]  # fmt: skip
 FOLDER = ("pendulum", "htspg-cauchy")
 WAIT_S = 300.0
-
-
-def _without_wall(folder: Path) -> tuple[list[list[str]], dict]:
-    with open(folder / "progress.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    wall = rows[0].index("wall_s")
-    summary = json.loads((folder / "summary.json").read_text())
-    summary.pop("wall_s")
-    return [r[:wall] + r[wall + 1 :] for r in rows], summary
 
 
 def _start(out: Path, argv: list[str] = TRAIN) -> subprocess.Popen[str]:
@@ -89,7 +80,7 @@ def test_a_signal_checkpoints_says_where_and_resumes_exactly(
     _, err = resumed.communicate(timeout=WAIT_S)
     assert resumed.returncode == 0, err
     for seed in ("seed_0", "seed_1"):
-        assert _without_wall(folder / seed) == _without_wall(uninterrupted / seed)
+        assert numbers_of_run(folder / seed) == numbers_of_run(uninterrupted / seed)
 
 
 def test_a_second_signal_stops_at_once(tmp_path: Path) -> None:
@@ -142,7 +133,7 @@ def test_a_sweep_stopped_with_sigterm_checkpoints_every_job_and_continues(
     assert resumed.returncode == 0, err
     for policy in ("cauchy", "gaussian"):
         rel = Path("pendulum", f"htspg-{policy}", "seed_0")
-        assert _without_wall(out / rel) == _without_wall(reference / rel)
+        assert numbers_of_run(out / rel) == numbers_of_run(reference / rel)
 
 
 def test_a_second_process_on_a_run_folder_is_told_who_holds_it(
