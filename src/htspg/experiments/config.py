@@ -23,7 +23,7 @@ from typing import Any
 from htspg.distributions import family_names, family_params, make_family
 from htspg.envs import TASKS, canonical_env_name
 from htspg.envs.base import BatchedTask
-from htspg.errors import HtspgError, choice_error
+from htspg.errors import HtspgError
 from htspg.experiments.learners import learner_names, params_class
 from htspg.experiments.tuned_values import budget_values, tuned_values
 from htspg.params import (
@@ -263,13 +263,12 @@ def _all_names() -> set[str]:
 
 def _check_names(algo: str, policy: str, given: dict[str, Any]) -> None:
     """Every name a user gives must belong to the run, the algorithm or the family."""
-    names = learner_names
     allowed = _names_of(algo, policy)
     unknown = sorted(set(given) - allowed)
     if not unknown:
         return
     owners = {
-        key: [a for a in names() if key in _algo_names(a)]
+        key: [a for a in learner_names() if key in _algo_names(a)]
         + [f for f in family_names() if key in _family_names(f)]
         for key in unknown
     }
@@ -308,7 +307,6 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 __all__ = [
     "NESTED",
     "TrainConfig",
-    "choice_error",
     "defaults_for",
     "make_config",
     "make_policy",
