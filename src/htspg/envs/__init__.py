@@ -10,6 +10,10 @@ Gymnasium ids (``gymnasium.make("htspg/Mario1D-v0")``). Both list every task pas
 
 Sparse Hopper's Gymnasium face needs MuJoCo, which is imported only when that env or the
 batched Hopper task is made (entry points are strings, imported by ``gymnasium.make``).
+
+The tasks that batch cheaply (``BatchedTask.has_native_vector``: the ``sparse-1d`` suite) also
+get a ``vector_entry_point``, so that ``gymnasium.make_vec(env_id, num_envs=256)`` steps all
+copies in one call of their batched dynamics (:mod:`htspg.envs.vector`).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from htspg.envs.hopper_params import SparseHopperParams
 from htspg.envs.mario import Mario1D, MarioParams
 from htspg.envs.mountain_car import PathologicalMountainCar, PathologicalMountainCarParams
 from htspg.envs.pendulum import SparsePendulum, SparsePendulumParams
+from htspg.envs.vector import vector_entry_point
 from htspg.errors import choice_error
 
 TASKS: dict[str, type[BatchedTask]] = {}
@@ -56,6 +61,8 @@ def register_task(task_cls: type[BatchedTask]) -> type[BatchedTask]:
     class again does nothing; another class under a name or id already taken is a ValueError.
     The Gymnasium id gets the task's ``entry_point`` and ``max_episode_steps``; the entry point
     is a string, so the face's module (MuJoCo, for Hopper) is imported only by ``gym.make``.
+    A task with ``has_native_vector()`` also gets the ``vector_entry_point``
+    ``htspg.envs.vector:<Class>VectorEnv``, which ``gym.make_vec`` then uses by default.
     """
     task_cls.check_declaration()
     name, env_id = task_cls.name, task_cls.env_id
@@ -66,17 +73,21 @@ def register_task(task_cls: type[BatchedTask]) -> type[BatchedTask]:
                 f"{other.__name__} ({other.name!r}, {other.env_id!r})"
             )
     spec = gym.registry.get(env_id)
-    if spec is None:
-        gym.register(
-            id=env_id,
-            entry_point=task_cls.entry_point,
-            max_episode_steps=task_cls.max_episode_steps,
-        )
-    elif spec.entry_point != task_cls.entry_point:
+    if spec is not None and spec.entry_point != task_cls.entry_point:
         raise ValueError(
             f"Gymnasium id {env_id!r} is registered with entry point {spec.entry_point!r}, "
             f"not {task_cls.name!r}'s {task_cls.entry_point!r}"
         )
+    vector = vector_entry_point(task_cls) if task_cls.has_native_vector() else None
+    if spec is None:
+        gym.register(
+            id=env_id,
+            entry_point=task_cls.entry_point,
+            vector_entry_point=vector,
+            max_episode_steps=task_cls.max_episode_steps,
+        )
+    elif vector is not None and spec.vector_entry_point is None:
+        spec.vector_entry_point = vector
     TASKS[name] = task_cls
     return task_cls
 

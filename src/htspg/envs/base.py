@@ -57,6 +57,13 @@ class BatchedTask(ABC):
         entry_point: the Gymnasium entry point ``"module:Class"`` of the task's Gymnasium face;
             a string, so that registering does not import the module (MuJoCo for Hopper).
         max_episode_steps: the episode limit Gymnasium truncates at.
+        native_vector: whether ``gymnasium.make_vec(env_id, num_envs=n)`` steps the batched
+            dynamics themselves, all n copies in one call (a
+            :class:`htspg.envs.vector.BatchedVectorEnv`, registered as the id's
+            ``vector_entry_point``) instead of n single-copy envs in a ``SyncVectorEnv``.
+            None (default): True for the tasks of the ``sparse-1d`` suite, whose steps are
+            array functions; Sparse Hopper's batched step loops over MuJoCo copies, so it gains
+            nothing and stays on the sync path.
 
     Parameters:
         Params: a frozen dataclass of the task's parameters (gymnax EnvParams style), each
@@ -101,6 +108,7 @@ class BatchedTask(ABC):
     env_id: ClassVar[str]
     entry_point: ClassVar[str]
     max_episode_steps: ClassVar[int]
+    native_vector: ClassVar[bool | None] = None
     Params: ClassVar[type] = NoParams
     config_extras: ClassVar[dict[str, Any]] = {}
     state_dim: ClassVar[int]
@@ -181,6 +189,8 @@ class BatchedTask(ABC):
             value = getattr(cls, attr, None)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise bad(f"{attr} must be an integer >= 1, not {value!r}")
+        if cls.native_vector not in (None, True, False):
+            raise bad(f"native_vector must be None, True or False, not {cls.native_vector!r}")
         if not 0 < cls.quick_factor <= 1:
             raise bad(f"quick_factor {cls.quick_factor} must lie in (0, 1]")
         reduce = getattr(cls, "event_reduce", None)
@@ -208,6 +218,14 @@ class BatchedTask(ABC):
         for algo, values in cls.algorithm_defaults.items():
             if not isinstance(values, dict):
                 raise bad(f"algorithm_defaults[{algo!r}] must be a dict, not {values!r}")
+
+    @classmethod
+    def has_native_vector(cls) -> bool:
+        """Whether Gymnasium's vector API runs this task's batched dynamics directly
+        (``native_vector``, or by default: the task is one of the ``sparse-1d`` suite)."""
+        if cls.native_vector is None:
+            return cls.suite == "sparse-1d"
+        return bool(cls.native_vector)
 
     @property
     def obs_dim(self) -> int:
@@ -259,6 +277,22 @@ def float_field(params: Any, name: str) -> float:
     return number
 
 
+def task_spaces(task: BatchedTask) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """The observation and action spaces of one copy of ``task`` (float32 boxes), shared by
+    :class:`BatchedTaskEnv` and :class:`htspg.envs.vector.BatchedVectorEnv`."""
+    observation = gym.spaces.Box(
+        np.asarray(task.observation_low, np.float32),
+        np.asarray(task.observation_high, np.float32),
+        dtype=np.float32,
+    )
+    action = gym.spaces.Box(
+        np.asarray(task.action_low, np.float32),
+        np.asarray(task.action_high, np.float32),
+        dtype=np.float32,
+    )
+    return observation, action
+
+
 class BatchedTaskEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """A Gymnasium environment running one copy of a :class:`BatchedTask`.
 
@@ -279,16 +313,7 @@ class BatchedTaskEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         elif params:
             raise TypeError(f"pass either a task or its parameters, not both: {sorted(params)}")
         self.task = task
-        self.observation_space = gym.spaces.Box(
-            np.asarray(task.observation_low, np.float32),
-            np.asarray(task.observation_high, np.float32),
-            dtype=np.float32,
-        )
-        self.action_space = gym.spaces.Box(
-            np.asarray(task.action_low, np.float32),
-            np.asarray(task.action_high, np.float32),
-            dtype=np.float32,
-        )
+        self.observation_space, self.action_space = task_spaces(task)
         self._state: Array | None = None
 
     def reset(

@@ -24,7 +24,7 @@ from htspg.distributions import family_names, family_params, make_family
 from htspg.envs import TASKS, canonical_env_name
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
-from htspg.experiments.learners import learner_names, params_class
+from htspg.experiments.learners import learner_names, params_class, trainer_name
 from htspg.experiments.tuned_values import budget_values, tuned_values
 from htspg.params import (
     build,
@@ -40,7 +40,7 @@ from htspg.policies import Policy, make_location
 #: the fields that hold the nested parameters rather than a run-level value
 NESTED = ("algo_params", "family_params")
 #: what a checkpoint need not match to be resumed: the seeds, the budget, bookkeeping
-NOT_FINGERPRINTED = ("seeds", "iterations", "checkpoint_every", "max_env_steps")
+NOT_FINGERPRINTED = ("seeds", "iterations", "checkpoint_every", "max_env_steps", "tensorboard")
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,9 @@ class TrainConfig:
     """evaluation episodes per seed for the final policy"""
     checkpoint_every: int = 0
     """checkpoint every this many iterations (0: every 30 s of work)"""
+    tensorboard: str = ""
+    """also write the progress scalars as TensorBoard events under this folder, one run per
+    seed (DIR/<env>/<algo>-<policy>[-<tag>]/seed_<k>; needs htspg[tensorboard]; empty: none)"""
     demonstrations: str = ""
     """demonstrations file for LOGO, the BC warm start and HT-SPG's guidance (empty: the
     packaged Sparse Hopper demonstrations)"""
@@ -114,6 +117,11 @@ class TrainConfig:
         check_layers("hidden", self.hidden)
         if self.demonstrations and not Path(self.demonstrations).is_file():
             raise HtspgError(f"demonstrations file {self.demonstrations} does not exist")
+        if self.tensorboard and trainer_name(self.algo) != "native":
+            raise HtspgError(
+                f"tensorboard: {self.algo} is a Stable-Baselines3 peer; --tensorboard writes "
+                "the runs of htspg's own algorithms"
+            )
         if not re.fullmatch(r"[A-Za-z0-9_.=+-]*", self.tag):
             raise HtspgError(f"tag {self.tag!r} may hold only letters, digits and _.=+-")
         learner = self.learner()

@@ -50,6 +50,7 @@ from htspg.experiments.store import (
     write_json,
     write_progress,
 )
+from htspg.experiments.tensorboard import NoLog, make_log
 from htspg.imitation import behaviour_clone
 from htspg.policies import Policy
 
@@ -287,6 +288,8 @@ def _train_locked(
     config: TrainConfig, out: Path, options: TrainOptions, comp: Components, started: float
 ) -> RunResult:
     """:func:`train` with every seed's run folder locked."""
+    # --tensorboard: a copy of the progress rows, written as they complete (none: a no-op)
+    board = make_log(config.tensorboard, comp.task.name, config.algo, config.policy, config.tag)
     runs = [SeedRun.open(config, comp, out, seed, options.restart) for seed in config.seeds]
     for run in runs:
         write_config(run.folder, config, run.seed, comp.task, comp.policy.num_params)
@@ -307,10 +310,12 @@ def _train_locked(
     unit = "steps" if config.max_env_steps else "it"
     bar = progress_bar(total, desc, unit, options.progress, options.stream)
     try:
+        board.open(runs)
         for _, group in sorted(groups.items()):
-            GroupRun(config, comp, group, bar).run()
+            GroupRun(config, comp, group, bar, board).run()
     finally:
         bar.close()
+        board.close()
     summaries = [r.summary for r in runs]
     assert all(s is not None for s in summaries)
     return RunResult(config, out, summaries, time.perf_counter() - started)  # type: ignore[arg-type]
@@ -325,8 +330,16 @@ class GroupRun:
     group never changes a seed's results.
     """
 
-    def __init__(self, config: TrainConfig, comp: Components, group: list[SeedRun], bar: Any):
+    def __init__(
+        self,
+        config: TrainConfig,
+        comp: Components,
+        group: list[SeedRun],
+        bar: Any,
+        board: Any = None,
+    ):
         self.config, self.comp, self.bar = config, comp, bar
+        self.board = NoLog() if board is None else board  # TensorBoard (--tensorboard)
         self.columns = progress_columns(comp.task)
         self.members = list(group)
         self.state = {k: np.stack([r.state[k] for r in group]) for k in group[0].state}
@@ -364,6 +377,7 @@ class GroupRun:
                 [budget_used(self.config, r.iteration, r.env_steps) for r in self.members]
             )
             self._evaluate_due(k, stats, done)
+            self.board.write(self.members)  # the rows of iteration k are complete now
             self._advance_bar(stats)
             if done.any():
                 self._finish(done)
