@@ -293,6 +293,17 @@ def task_spaces(task: BatchedTask) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     return observation, action
 
 
+class SparseTask1D(BatchedTask):
+    """A task of the ``sparse-1d`` suite: cheap batched dynamics that the SB3 peers join too,
+    trained by default as the ``sparse-1d`` figure trains it (its step budget and tuned
+    values). On these tasks σ decides most, and gradients scale like 1/σ², so the step size
+    does too (docs/design.md §4); a task's own step size was tuned on seeds 100–104, never on
+    the reported seeds 0–9."""
+
+    suite = "sparse-1d"
+    figure = "sparse-1d"
+
+
 class BatchedTaskEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """A Gymnasium environment running one copy of a :class:`BatchedTask`.
 

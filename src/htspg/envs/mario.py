@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, float_field
 
 
 @dataclass(frozen=True)
@@ -22,7 +22,7 @@ class MarioParams:
             raise ValueError(f"Mario start {start} must lie in [0, 1]")
 
 
-class Mario1D(BatchedTask):
+class Mario1D(SparseTask1D):
     """s ∈ [0, 1], a ∈ [-0.1, 0.1]; r = 1 if s + a < 0; s' = clip(s + a, 0, 1); done at s' = 0."""
 
     name = "mario"
@@ -40,11 +40,6 @@ class Mario1D(BatchedTask):
     success_event = "coin"
     title = "1D Mario"
     success_label = "success rate (coin collected)"
-    # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
-    suite = "sparse-1d"
-    figure = "sparse-1d"  # its tuned step sizes and budget are the train defaults
-    # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
-    # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:

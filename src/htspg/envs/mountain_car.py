@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, float_field
 
 NEAR_GOAL_HEIGHT = 5.481
 FAR_GOAL_HEIGHT = 124.0
@@ -42,7 +42,7 @@ class PathologicalMountainCarParams:
             raise ValueError(f"PMC action_cost {action_cost} must be >= 0")
 
 
-class PathologicalMountainCar(BatchedTask):
+class PathologicalMountainCar(SparseTask1D):
     """s ∈ [-4, 3.709]; the action is a velocity: s' = clip(s + 0.1 a, -4, 3.709).
 
     Goals are tested on the height of the next state, as in the reference code: 10 (and done)
@@ -66,11 +66,6 @@ class PathologicalMountainCar(BatchedTask):
     trap_label = "trapped rate (10 goal)"
     title = "Pathological Mountain Car"
     success_label = "success rate (far goal, 500)"
-    # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
-    suite = "sparse-1d"
-    figure = "sparse-1d"  # its tuned step sizes and budget are the train defaults
-    # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
-    # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}
 
     @property

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, float_field
 
 MAX_SPEED = 8.0
 MAX_TORQUE = 2.0
@@ -41,7 +41,7 @@ class SparsePendulumParams:
             raise ValueError(f"angle_limit_deg {angle_limit_deg} must be > 0")
 
 
-class SparsePendulum(BatchedTask):
+class SparsePendulum(SparseTask1D):
     """State (θ, θ̇) with θ = 0 upright; observation [cos θ, sin θ, θ̇]; never terminates.
 
     The reward is 1 on a step whose angle before the step (where Pendulum-v1 takes its cost)
@@ -64,11 +64,6 @@ class SparsePendulum(BatchedTask):
     success_event = "upright"
     title = "Sparse Pendulum"
     success_label = "fraction of steps upright (±2°)"
-    # one of the 1-D tasks, which the SB3 peers join too; budget and quick_factor: the base's
-    suite = "sparse-1d"
-    figure = "sparse-1d"  # its tuned step sizes and budget are the train defaults
-    # σ decides most on the 1-D tasks, and gradients scale like 1/σ², so the step size does
-    # too (docs/design.md §4); the step size was tuned on seeds 100–104, never on the reported 0–9
     defaults = {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"}
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
