@@ -1,14 +1,19 @@
-"""The Stable-Baselines3 integration: the distribution against scipy, and the policy inside SB3.
+"""The Stable-Baselines3 integration: the distributions against scipy, the policies inside SB3.
 
 In the spirit of SB3's own distribution tests (log-prob against a reference, sample quantiles,
-entropy) plus its algorithm tests (learn, predict, save/load, same-seed determinism).
+entropy) plus its algorithm tests (learn, predict, save/load, same-seed determinism), for the
+PPO/A2C policy (``HeavyTailedPolicy``) and the SAC policy (``HeavyTailedSACPolicy``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
+import json
 import math
+import os
+import re
+import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,18 +22,34 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+import scipy.special
 import scipy.stats
 import torch
-from stable_baselines3 import A2C, PPO
-from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3 import A2C, PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.distributions import (
+    DiagGaussianDistribution,
+    SquashedDiagGaussianDistribution,
+)
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.torch_layers import CombinedExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.sac.policies import Actor, SACPolicy
 
 import htspg  # noqa: F401  (registers the htspg/* envs)
+from htspg import cli
 from htspg.distributions import Family, family_names, make_family
 from htspg.errors import HtspgError
-from htspg.sb3 import HeavyTailedDistribution, HeavyTailedPolicy
+from htspg.sb3 import (
+    NU_MAX,
+    NU_MIN,
+    HeavyTailedActor,
+    HeavyTailedDistribution,
+    HeavyTailedPolicy,
+    HeavyTailedSACPolicy,
+    SquashedHeavyTailedDistribution,
+)
 
 #: every registered family with its default shape, plus non-default shapes of the shaped ones
 CASES: list[tuple[str, dict[str, float]]] = [(name, {}) for name in family_names()] + [
@@ -431,3 +452,617 @@ def test_ppo_with_heavy_tailed_policy_learns_reach_origin(family: str) -> None:
     trained, _ = evaluate_policy(model, env, n_eval_episodes=50, deterministic=True)
     assert untrained < -10
     assert trained > -4
+
+
+# ---------------------------------------------------------------------------------------------
+# SAC: HeavyTailedSACPolicy, its actor and the tanh-squashed distribution
+# ---------------------------------------------------------------------------------------------
+
+#: small SAC runs: learning starts early, small batches and networks
+SAC_SMALL: dict[str, Any] = {"learning_starts": 50, "batch_size": 32}
+SAC_NET: dict[str, Any] = {"net_arch": [32, 32]}
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "sb3.md"
+
+
+def _squashed(
+    family: Family, loc: torch.Tensor, log_std: torch.Tensor, epsilon: float = 1e-6
+) -> SquashedHeavyTailedDistribution:
+    """The squashed distribution at ``loc`` ``[batch, d]`` and ``log_std`` ``[d]`` (broadcast)."""
+    log_std = log_std.expand(loc.shape)
+    return SquashedHeavyTailedDistribution(loc.shape[-1], family, epsilon).proba_distribution(
+        loc, log_std
+    )
+
+
+def _sac(env: Any, family: str = "cauchy", **kwargs: Any) -> SAC:
+    policy_kwargs = {"family": family, **SAC_NET, **kwargs.pop("policy_kwargs", {})}
+    return SAC(
+        HeavyTailedSACPolicy,
+        env,
+        policy_kwargs=policy_kwargs,
+        device="cpu",
+        **{**SAC_SMALL, **kwargs},
+    )
+
+
+SQUASH_CASES = [*CASES, ("student-t", {"nu": 0.5})]
+SQUASH_IDS = [*CASE_IDS, "student-t-nu=0.5"]
+
+
+@pytest.mark.parametrize(("name", "params"), SQUASH_CASES, ids=SQUASH_IDS)
+def test_squashed_log_prob_is_the_change_of_variables(name: str, params: dict[str, float]) -> None:
+    """log π(a) for a = tanh(u) is scipy's log p(u) - log(1 - a²), and the derivative of the
+    CDF P(tanh(u) ≤ a) = F(atanh a) taken by central differences; SB3's ε = 1e-6 shifts it by
+    exactly -Σ log((1 - a² + ε) / (1 - a²))."""
+    family = make_family(name, **params)
+    z = np.array([-2.5, -1.0, -0.3, 0.0, 0.4, 1.2, 2.5])
+    loc, log_std = _params(batch=len(z))
+    scale = log_std.exp().numpy()
+    u = loc.numpy() + scale * np.stack([z, z[::-1], np.roll(z, 3)], axis=1)
+    a = np.tanh(u)
+    exact = _squashed(family, loc, log_std, epsilon=0.0)
+    ours = exact.log_prob(torch.from_numpy(a), torch.from_numpy(u)).numpy()
+    references = [family.scipy(LOCS[d], scale[d]) for d in range(3)]
+    formula = sum(references[d].logpdf(u[:, d]) - np.log1p(-(a[:, d] ** 2)) for d in range(3))
+    # P(a in [tanh(u - δ), tanh(u + δ)]) / width: upper tails through sf and expit, so that
+    # neither difference cancels near the bounds
+    delta = 1e-6
+    upper = u > 0
+    numerical = 0.0
+    for d in range(3):
+        ref, x = references[d], u[:, d]
+        mass = np.where(
+            upper[:, d],
+            ref.sf(x - delta) - ref.sf(x + delta),
+            ref.cdf(x + delta) - ref.cdf(x - delta),
+        )
+        width = 2 * np.where(
+            upper[:, d],
+            scipy.special.expit(-2 * (x - delta)) - scipy.special.expit(-2 * (x + delta)),
+            scipy.special.expit(2 * (x + delta)) - scipy.special.expit(2 * (x - delta)),
+        )
+        numerical = numerical + np.log(mass / width)
+    assert ours.shape == (len(z),)
+    np.testing.assert_allclose(ours, formula, rtol=1e-7, atol=1e-8)
+    np.testing.assert_allclose(ours, numerical, rtol=1e-5, atol=1e-5)
+    # without u, it is recovered as atanh(a) (clipped inside (-1, 1), as SB3 does)
+    from_actions = exact.log_prob(torch.from_numpy(a)).numpy()
+    np.testing.assert_allclose(from_actions, ours, rtol=1e-6, atol=1e-6)
+    sb3_epsilon = _squashed(family, loc, log_std).log_prob(torch.from_numpy(a), torch.from_numpy(u))
+    shift = -np.log((1 - a**2 + 1e-6) / (1 - a**2)).sum(axis=1)
+    np.testing.assert_allclose(sb3_epsilon.numpy() - ours, shift, rtol=1e-6, atol=1e-12)
+
+
+def test_squashed_gaussian_is_sb3s_squashed_diag_gaussian() -> None:
+    """The gaussian family squashed is SB3's SquashedDiagGaussianDistribution bit for bit:
+    samples under the same seed, log-probabilities, gradients and the mode."""
+    loc = torch.tensor([[0.3, -1.0, 2.0]] * 64, requires_grad=True)
+    log_std = torch.tensor([[-1.0, 0.0, 1.5]] * 64, requires_grad=True)
+    ours = SquashedHeavyTailedDistribution(3, make_family("gaussian"))
+    theirs = SquashedDiagGaussianDistribution(3)
+    results = []
+    for dist in (ours, theirs):
+        torch.manual_seed(5)
+        actions, log_prob = dist.log_prob_from_params(loc, log_std)
+        grads = torch.autograd.grad((log_prob - actions.sum(1)).sum(), (loc, log_std))
+        mode = dist.actions_from_params(loc, log_std, deterministic=True)
+        results.append((actions, log_prob, *grads, mode, dist.log_prob(actions.detach())))
+    for a, b in zip(*results, strict=True):
+        assert torch.equal(a, b)
+    assert ours.entropy() is None
+
+
+@pytest.mark.parametrize("epsilon", [1e-6, 0.0], ids=["sb3-epsilon", "exact"])
+@pytest.mark.parametrize(("name", "params"), SQUASH_CASES, ids=SQUASH_IDS)
+def test_squashed_samples_stay_in_bounds_and_never_nan(
+    name: str, params: dict[str, float], epsilon: float
+) -> None:
+    """At SB3's widest scale (log σ = 2) and far-off locations, in float32 as SB3 runs it:
+    every action lies in [-1, 1], log π and its gradients are finite; the heavy tails really
+    saturate tanh (actions exactly ±1) and are handled without NaN."""
+    family = make_family(name, **params)
+    torch.manual_seed(0)
+    n = 50_000
+    loc = torch.tensor([[0.0, 4.0, -8.0]]).repeat(n, 1).requires_grad_()
+    log_std = torch.full((n, 3), 2.0, requires_grad=True)
+    dist = SquashedHeavyTailedDistribution(3, family, epsilon)
+    actions, log_prob = dist.log_prob_from_params(loc, log_std)
+    assert actions.dtype == torch.float32 and actions.shape == (n, 3)
+    assert torch.all(actions.abs() <= 1.0)
+    assert torch.isfinite(log_prob).all()
+    assert torch.equal(actions, torch.tanh(dist.pre_tanh))
+    loc_grad, log_std_grad = torch.autograd.grad(
+        (0.2 * log_prob - actions.sum(1)).mean(), (loc, log_std)
+    )
+    assert torch.isfinite(loc_grad).all() and torch.isfinite(log_std_grad).all()
+    saturated = (actions[:, 0].abs() == 1.0).float().mean().item()
+    if family.heavy_tailed:
+        assert saturated > 0.05
+    if epsilon > 0:  # SB3's ε bounds the correction: log π ≤ log p(u) + d log(1/ε)
+        base = dist.distribution.log_prob(dist.pre_tanh).sum(1)
+        assert torch.all(log_prob <= base + 3 * math.log(1 / epsilon) + 1e-3)
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [("cauchy", {}), ("student-t", {}), ("laplace", {}), ("logistic", {}), ("gen-gaussian", {})],
+    ids=["cauchy", "student-t", "laplace", "logistic", "gen-gaussian"],
+)
+def test_squashed_pre_tanh_samples_follow_the_family(name: str, params: dict[str, float]) -> None:
+    """u = μ + σ ε passes a KS test against scipy in every dimension (gen-gaussian, without
+    an rsample in torch, draws ε from its standard form)."""
+    family = make_family(name, **params)
+    torch.manual_seed(0)
+    n = 20_000
+    loc, log_std = _params(batch=n)
+    dist = _squashed(family, loc, log_std)
+    actions = dist.sample()
+    u = dist.pre_tanh.numpy()
+    for d in range(3):
+        reference = family.scipy(LOCS[d], math.exp(LOG_STDS[d]))
+        assert scipy.stats.kstest(u[:, d], reference.cdf).pvalue > 1e-3
+    torch.testing.assert_close(actions, torch.tanh(dist.pre_tanh))
+    assert torch.equal(dist.mode(), torch.tanh(loc))
+
+
+@pytest.mark.parametrize("name", ["cauchy", "student-t", "laplace", "logistic", "gen-gaussian"])
+def test_squashed_samples_are_reparameterized(name: str) -> None:
+    """d E[tanh(μ + σ ε)] / dμ by autograd equals the finite difference under common random
+    numbers: the gradient reaches the location (and the scale) through the action."""
+    family = make_family(name)
+    n = 20_000
+    loc = torch.zeros(n, 1, dtype=torch.float64, requires_grad=True)
+    log_std = torch.full((n, 1), -0.5, dtype=torch.float64, requires_grad=True)
+
+    def mean_action(shift: float) -> torch.Tensor:
+        torch.manual_seed(3)
+        return (
+            SquashedHeavyTailedDistribution(1, family)
+            .actions_from_params(loc + shift, log_std)
+            .mean()
+        )
+
+    grad_loc, grad_log_std = torch.autograd.grad(mean_action(0.0), (loc, log_std))
+    delta = 1e-4
+    with torch.no_grad():
+        finite = (mean_action(delta) - mean_action(-delta)) / (2 * delta)
+    assert grad_loc.sum().item() == pytest.approx(finite.item(), rel=1e-5)
+    assert 0 < grad_loc.sum().item() <= 1.0
+    assert torch.isfinite(grad_log_std).all() and grad_log_std.abs().sum() > 0
+
+
+def test_learnable_nu_gets_a_gradient_through_the_sample() -> None:
+    """With ν a tensor, torch's StudentT.rsample (through its Gamma sampler) and the density
+    both reach ν."""
+    torch.manual_seed(0)
+    nu = torch.tensor([2.0, 5.0], requires_grad=True)
+    dist = SquashedHeavyTailedDistribution(2, make_family("student-t"))
+    loc, log_std = torch.zeros(4096, 2), torch.zeros(4096, 2)
+    actions, log_prob = dist.log_prob_from_params(loc, log_std, nu=nu)
+    assert isinstance(dist.distribution, torch.distributions.StudentT)
+    (through_sample,) = torch.autograd.grad(actions.abs().mean(), nu, retain_graph=True)
+    (total,) = torch.autograd.grad(log_prob.mean(), nu)
+    assert torch.all(through_sample < 0)  # more degrees of freedom, lighter tails, smaller |a|
+    assert torch.isfinite(total).all() and torch.all(total != 0)
+
+
+def test_sac_policy_has_sb3s_networks_and_the_family() -> None:
+    """SB3's SAC actor (latent MLP, μ and state-dependent log σ heads, log σ clamped to
+    [-20, 2]) and critics; the actor's distribution is the squashed family."""
+    env = gym.make("Pendulum-v1")
+    policy = HeavyTailedSACPolicy(
+        env.observation_space,
+        env.action_space,
+        lambda _: 3e-4,
+        family="student-t",
+        family_kwargs={"nu": 3},
+        net_arch=[16],
+    )
+    actor = policy.actor
+    assert isinstance(actor, HeavyTailedActor) and isinstance(actor, Actor)
+    assert isinstance(policy, SACPolicy) and len(policy.critic.q_networks) == 2
+    assert isinstance(actor.action_dist, SquashedHeavyTailedDistribution)
+    assert actor.action_dist.family.params == {"nu": 3.0} and actor.nu is None
+    assert (actor.mu.in_features, actor.mu.out_features) == (16, 1)
+    assert isinstance(actor.log_std, torch.nn.Linear)
+    obs = torch.from_numpy(_observations("Pendulum-v1"))
+    with torch.no_grad():
+        for bias, clamped in ((10.0, 2.0), (-50.0, -20.0)):
+            actor.log_std.weight.zero_()
+            actor.log_std.bias.fill_(bias)
+            _, log_std, kwargs = actor.get_action_dist_params(obs)
+            assert torch.all(log_std == clamped) and kwargs == {}
+        actions = actor(obs)
+    assert isinstance(actor.action_dist.distribution, torch.distributions.StudentT)
+    assert float(actor.action_dist.distribution.df[0, 0]) == 3.0
+    assert torch.all(actions.abs() <= 1.0)
+    saved = policy._get_constructor_parameters()
+    assert (saved["family"], saved["family_kwargs"]) == ("student-t", {"nu": 3.0})
+    assert (saved["learn_nu"], saved["squash_epsilon"]) == (False, 1e-6)
+
+
+def test_sac_gaussian_family_reproduces_sb3s_mlp_policy() -> None:
+    """SAC(HeavyTailedSACPolicy, family="gaussian") is SAC("MlpPolicy") under the same seed:
+    identical parameters, temperature and predictions after learning."""
+
+    def run(policy: Any, policy_kwargs: dict[str, Any] | None) -> tuple[list[torch.Tensor], Any]:
+        model = SAC(
+            policy,
+            _vec("Pendulum-v1"),
+            policy_kwargs=policy_kwargs,
+            seed=0,
+            device="cpu",
+            **SAC_SMALL,
+        )
+        model.learn(300)
+        torch.manual_seed(1)
+        actions, _ = model.predict(_observations("Pendulum-v1"))
+        return [*_parameters(model), model.log_ent_coef.detach().clone()], actions
+
+    theirs, their_actions = run("MlpPolicy", SAC_NET)
+    ours, our_actions = run(HeavyTailedSACPolicy, {"family": "gaussian", **SAC_NET})
+    assert len(ours) == len(theirs)
+    assert all(torch.equal(a, b) for a, b in zip(ours, theirs, strict=True))
+    np.testing.assert_array_equal(our_actions, their_actions)
+
+
+def test_sac_predict_deterministic_is_tanh_of_the_location_rescaled() -> None:
+    """predict(deterministic=True) is tanh(μ(s)) rescaled to the Box (Pendulum's ±2); sampled
+    actions stay inside the Box even with the widest Cauchy."""
+    model = _sac(_vec("Pendulum-v1"), "cauchy", seed=0)
+    actor = model.actor
+    obs = _observations("Pendulum-v1", n=64)
+    with torch.no_grad():
+        location = actor.mu(
+            actor.latent_pi(actor.extract_features(torch.from_numpy(obs), actor.features_extractor))
+        )
+    predicted, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(predicted, 2.0 * np.tanh(location.numpy()), rtol=1e-6, atol=1e-7)
+    with torch.no_grad():
+        actor.log_std.bias.fill_(5.0)  # clamped to log σ = 2
+    sampled = np.concatenate([model.predict(obs)[0] for _ in range(50)])
+    assert np.all(np.abs(sampled) <= 2.0) and np.isfinite(sampled).all()
+    assert np.mean(np.abs(sampled) == 2.0) > 0.05  # saturated, at the bounds
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "action_space", "message"),
+    [
+        ({"family": "pareto"}, gym.spaces.Box(-1, 1, (1,)), "unknown policy family"),
+        ({"family": "student-t", "family_kwargs": {"nu": -1}}, gym.spaces.Box(-1, 1, (1,)), "nu"),
+        ({"family": "cauchy", "use_sde": True}, gym.spaces.Box(-1, 1, (1,)), "gSDE"),
+        ({"family": "cauchy"}, gym.spaces.Discrete(3), "Box"),
+        ({"family": "cauchy", "learn_nu": True}, gym.spaces.Box(-1, 1, (1,)), "student-t"),
+        (
+            {"family": "student-t", "family_kwargs": {"nu": 0.5}, "learn_nu": True},
+            gym.spaces.Box(-1, 1, (1,)),
+            r"\[1, 100\]",
+        ),
+        ({"family": "cauchy", "squash_epsilon": -1e-6}, gym.spaces.Box(-1, 1, (1,)), "epsilon"),
+    ],
+    ids=["unknown-family", "bad-nu", "gsde", "discrete", "learn-nu-cauchy", "learn-nu-low", "eps"],
+)
+def test_sac_policy_rejects_what_it_cannot_do(
+    kwargs: dict[str, Any], action_space: gym.spaces.Space, message: str
+) -> None:
+    """Unknown families, bad shapes, gSDE, non-Box actions, a learnable ν outside the
+    Student-t or its range, and a negative squashing ε are clear HtspgErrors."""
+    observation_space = gym.spaces.Box(-1, 1, (2,))
+    with pytest.raises(HtspgError, match=message):
+        HeavyTailedSACPolicy(observation_space, action_space, lambda _: 3e-4, **kwargs)
+    assert (NU_MIN, NU_MAX) == (1.0, 100.0)
+
+
+def test_sac_with_use_sde_is_refused_at_construction() -> None:
+    """SAC(..., use_sde=True) hands use_sde to the policy, which refuses it by name."""
+    with pytest.raises(HtspgError, match=r"gSDE \(use_sde=True\)"):
+        _sac(_vec("Pendulum-v1"), "student-t", use_sde=True)
+
+
+DICT_SPACE = gym.spaces.Dict({"x": gym.spaces.Box(-2, 2, (1,)), "t": gym.spaces.Box(0, 1, (1,))})
+
+
+@pytest.mark.parametrize("policy", [HeavyTailedPolicy, HeavyTailedSACPolicy])
+@pytest.mark.parametrize(
+    ("observation_space", "kwargs", "messages"),
+    [
+        (DICT_SPACE, {}, ["Dict(", "FlattenExtractor", "features_extractor_class", "Combined"]),
+        (
+            gym.spaces.Tuple([gym.spaces.Box(-1, 1, (1,))] * 2),
+            {},
+            ["Tuple(", "FlattenObservation"],
+        ),
+        (
+            gym.spaces.Box(-1, 1, (2,)),
+            {"features_extractor_class": CombinedExtractor},
+            ["needs a Dict", "Box("],
+        ),
+    ],
+    ids=["dict-flatten", "tuple", "box-combined"],
+)
+def test_policies_refuse_observation_spaces_their_extractor_cannot_take(
+    policy: type, observation_space: gym.spaces.Space, kwargs: dict[str, Any], messages: list[str]
+) -> None:
+    """A Dict space with SB3's default FlattenExtractor (or a space SB3 cannot preprocess, or
+    CombinedExtractor without a Dict) is an HtspgError at construction naming space and fix."""
+    with pytest.raises(HtspgError) as info:
+        policy(observation_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 3e-4, **kwargs)
+    text = str(info.value)
+    assert policy.__name__ in text
+    for message in messages:
+        assert message in text
+
+
+class DictReachOrigin(gym.Env):
+    """ReachOrigin (below) with a Dict observation: the position and the elapsed time."""
+
+    observation_space = DICT_SPACE
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self) -> None:
+        self.inner = ReachOrigin()
+
+    def _obs(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        return {"x": x, "t": np.array([self.inner.t / 30], np.float32)}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Reset the inner task."""
+        x, info = self.inner.reset(seed=seed)
+        return self._obs(x), info
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Step the inner task."""
+        x, reward, terminated, truncated, info = self.inner.step(action)
+        return self._obs(x), reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize("algo", [PPO, SAC])
+def test_dict_observations_learn_with_combined_extractor(algo: type) -> None:
+    """The fix the refusal names works: features_extractor_class=CombinedExtractor."""
+    env = make_vec_env(DictReachOrigin, n_envs=2, seed=0, vec_env_cls=DummyVecEnv)
+    policy_kwargs = {"family": "student-t", "features_extractor_class": CombinedExtractor}
+    if algo is PPO:
+        model = _model(PPO, env, policy_kwargs=policy_kwargs, seed=0)
+    else:
+        model = _sac(env, policy_kwargs=policy_kwargs, seed=0)
+    model.learn(128)
+    actions, _ = model.predict(env.reset(), deterministic=True)
+    assert actions.shape == (2, 1) and np.all(np.abs(actions) <= 1.0)
+
+
+class _CountSteps(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def _on_step(self) -> bool:
+        self.calls += 1
+        return True
+
+
+@pytest.mark.parametrize(
+    ("env_id", "family", "policy_kwargs", "n_envs"),
+    [
+        ("Pendulum-v1", "cauchy", {}, 2),
+        ("htspg/Mario1D-v0", "student-t", {"learn_nu": True}, 1),
+        ("Pendulum-v1", "laplace", {"squash_epsilon": 0.0}, 1),
+        ("htspg/PathologicalMountainCar-v0", "logistic", {}, 2),
+        ("Pendulum-v1", "gen-gaussian", {}, 1),
+        ("htspg/Mario1D-v0", "gumbel", {"n_critics": 3, "share_features_extractor": True}, 1),
+    ],
+    ids=[
+        "cauchy-vec2",
+        "student-t-learn-nu",
+        "laplace-exact",
+        "logistic-vec2",
+        "gen-gaussian",
+        "gumbel-3-shared-critics",
+    ],
+)
+def test_sac_learn_and_predict(
+    tmp_path: Path, env_id: str, family: str, policy_kwargs: dict[str, Any], n_envs: int
+) -> None:
+    """A tiny SAC learn() with every family: single and DummyVecEnv envs, a callback and
+    tensorboard_log; parameters, temperature and actions stay finite and inside the Box."""
+    pytest.importorskip("tensorboard")
+    env = _vec(env_id, n_envs)
+    model = _sac(env, family, policy_kwargs=policy_kwargs, seed=0, tensorboard_log=str(tmp_path))
+    log_std_bias = model.actor.log_std.bias.detach().clone()
+    callback = _CountSteps()
+    model.learn(160, callback=callback)
+    assert model.num_timesteps >= 160 and callback.calls == model.num_timesteps // n_envs
+    assert all(torch.isfinite(p).all() for p in model.policy.parameters())
+    assert math.isfinite(model.log_ent_coef.item()) and model.log_ent_coef.item() != 0.0
+    assert not torch.equal(model.actor.log_std.bias.detach(), log_std_bias)
+    assert list(tmp_path.glob("SAC_1/events.out.tfevents.*"))
+    assert len(model.critic.q_networks) == policy_kwargs.get("n_critics", 2)
+    actions, _ = model.predict(env.reset())
+    space = env.action_space
+    assert actions.shape == (n_envs, *space.shape)
+    assert np.all((actions >= space.low) & (actions <= space.high))
+    mean_return, _ = evaluate_policy(model, env, n_eval_episodes=n_envs, deterministic=True)
+    assert np.isfinite(mean_return)
+
+
+LOAD_SCRIPT = """
+import sys
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+from htspg.sb3 import HeavyTailedSACPolicy
+
+torch.set_num_threads(1)
+folder = sys.argv[1]
+obs = np.load(folder + "/obs.npy")
+model = SAC.load(folder + "/model.zip", device="cpu")
+policy = HeavyTailedSACPolicy.load(folder + "/policy.pt", device="cpu")
+assert type(model.policy) is HeavyTailedSACPolicy, type(model.policy)
+out = {}
+for name, predictor in (("model", model), ("policy", policy)):
+    out[name + "_det"] = predictor.predict(obs, deterministic=True)[0]
+    torch.manual_seed(7)
+    out[name + "_sto"] = predictor.predict(obs)[0]
+    out[name + "_nu"] = predictor.actor.nu.detach().numpy()
+out["family"] = np.array([model.actor.family.name, str(model.actor.family.params)])
+np.savez(folder + "/loaded.npz", **out)
+"""
+
+
+def test_sac_save_load_in_a_fresh_process_gives_identical_predictions(tmp_path: Path) -> None:
+    """model.save -> SAC.load and policy.save -> HeavyTailedSACPolicy.load in a new Python
+    process keep the family, the learned ν and every prediction (the stochastic ones under the
+    same torch seed); the loaded model trains on."""
+    model = _sac(
+        _vec("Pendulum-v1"),
+        "student-t",
+        policy_kwargs={"family_kwargs": {"nu": 3.0}, "learn_nu": True},
+        seed=0,
+    )
+    model.learn(150)
+    model.save(tmp_path / "model.zip")
+    model.policy.save(str(tmp_path / "policy.pt"))
+    obs = _observations("Pendulum-v1")
+    np.save(tmp_path / "obs.npy", obs)
+    result = subprocess.run(
+        [sys.executable, "-c", LOAD_SCRIPT, str(tmp_path)],
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    loaded = np.load(tmp_path / "loaded.npz")
+    expected_det, _ = model.predict(obs, deterministic=True)
+    torch.manual_seed(7)
+    expected_sto, _ = model.predict(obs)
+    nu = model.actor.nu.detach().numpy()
+    assert nu.item() != 3.0  # learned
+    for name in ("model", "policy"):
+        np.testing.assert_array_equal(loaded[name + "_det"], expected_det)
+        np.testing.assert_array_equal(loaded[name + "_sto"], expected_sto)
+        np.testing.assert_array_equal(loaded[name + "_nu"], nu)
+    assert list(loaded["family"]) == ["student-t", "{'nu': 3.0}"]
+    again = SAC.load(tmp_path / "model.zip", env=_vec("Pendulum-v1", seed=1), device="cpu")
+    again.learn(60)
+    assert again.num_timesteps >= 60 and torch.isfinite(again.actor.log_nu).all()
+
+
+def test_sac_same_seed_twice_gives_identical_learning() -> None:
+    """Two SAC learn() runs with the same seed end identical (parameters, temperature,
+    replay buffer); another seed does not."""
+
+    def run(seed: int) -> list[torch.Tensor]:
+        model = _sac(_vec("Pendulum-v1", seed=seed), "cauchy", seed=seed)
+        model.learn(200)
+        buffer = torch.from_numpy(model.replay_buffer.actions[: model.replay_buffer.pos].copy())
+        return [*_parameters(model), model.log_ent_coef.detach().clone(), buffer]
+
+    first, second, other = run(3), run(3), run(4)
+    assert all(torch.equal(a, b) for a, b in zip(first, second, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(first, other, strict=True))
+
+
+def test_learnable_nu_is_trained_by_the_actor_optimizer_within_its_range() -> None:
+    """learn_nu=True adds log ν (one per action dimension) to the actor and its optimizer;
+    SAC moves it, and ν stays clamped to [NU_MIN, NU_MAX]."""
+    model = _sac(_vec("Pendulum-v1"), "student-t", policy_kwargs={"learn_nu": True}, seed=0)
+    actor = model.actor
+    assert actor.log_nu.shape == (1,) and actor.nu.item() == pytest.approx(2.0)
+    assert any(p is actor.log_nu for p in actor.optimizer.param_groups[0]["params"])
+    model.learn(200)
+    assert actor.log_nu.item() != pytest.approx(math.log(2.0), abs=1e-6)
+    with torch.no_grad():
+        actor.log_nu.fill_(10.0)
+        assert actor.nu.item() == pytest.approx(NU_MAX)
+        actor.log_nu.fill_(-3.0)
+        assert actor.nu.item() == pytest.approx(NU_MIN)
+        _, _, kwargs = actor.get_action_dist_params(torch.from_numpy(_observations("Pendulum-v1")))
+    assert kwargs["nu"].item() == pytest.approx(NU_MIN)
+
+
+def test_sb3_sac_peer_takes_every_family(tmp_path: Path) -> None:
+    """make_model: SB3's own SAC MlpPolicy for gaussian, HeavyTailedSACPolicy for any other
+    family; htspg train --algo sb3-sac --policy student-t runs end to end."""
+    from htspg.envs import make_task
+    from htspg.experiments import peers
+    from htspg.experiments.config import make_config
+
+    sb3 = peers.require_sb3()
+    task = make_task("pmc")
+    gaussian, env = peers.make_model(
+        sb3, make_config("pmc", "sb3-sac", "gaussian", max_env_steps=8), task, 0
+    )
+    assert type(gaussian.policy) is SACPolicy and gaussian.n_envs == 1
+    env.close()
+    config = make_config("pmc", "sb3-sac", "student-t", nu=3.0, max_env_steps=8)
+    model, env = peers.make_model(sb3, config, task, 0)
+    assert isinstance(model.policy, HeavyTailedSACPolicy)
+    assert (model.actor.family.name, model.actor.family.params) == ("student-t", {"nu": 3.0})
+    env.close()
+    args = ["train", "--env", "pmc", "--algo", "sb3-sac", "--policy", "cauchy"]
+    args += ["--max-env-steps", "150", "--eval-episodes", "2", "--final-eval-episodes", "5"]
+    assert cli.main([*args, "--seeds", "0", "--out", str(tmp_path)]) == 0
+    folder = tmp_path / "pmc" / "sb3-sac-cauchy" / "seed_0"
+    sb3_json = json.loads((folder / "sb3.json").read_text())
+    assert (sb3_json["class"], sb3_json["policy"], sb3_json["family"]) == (
+        "SAC",
+        "HeavyTailedSACPolicy",
+        "cauchy",
+    )
+    assert json.loads((folder / "summary.json").read_text())["env_steps"] == 150
+    assert SAC.load(folder / "model.zip", device="cpu").actor.family.name == "cauchy"
+
+
+def _docs_sac_example() -> tuple[str, list[str]]:
+    """The python block of docs/sb3.md's SAC section and the output block after it."""
+    text = DOCS.read_text()
+    start = text.index("\n## SAC") + 1
+    section = text[start : text.index("\n## ", start + 1)]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code, "the SAC section has a python example"
+    output = re.search(r"```\n(.*?)```", section[code.end() :], re.S)
+    assert output, "the SAC section quotes the example's output"
+    return code.group(1), output.group(1).strip().splitlines()
+
+
+def test_docs_sac_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -> None:
+    """docs/sb3.md's SAC example, run as written, prints the output the docs quote."""
+    code, quoted = _docs_sac_example()
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines() == quoted
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["cauchy", "student-t"])
+def test_sac_with_heavy_tailed_policy_learns_reach_origin(family: str) -> None:
+    """SAC with a squashed heavy-tailed policy solves ReachOrigin within 5000 steps.
+
+    Standing still scores -15 on average and the optimum about -1.4; the learned deterministic
+    policy must beat -2.5 over 50 evaluation episodes (measured: -2.13 with the Cauchy,
+    -2.18 with the Student-t, -2.12 with the gaussian family).
+    """
+    env = make_vec_env(ReachOrigin, n_envs=1, seed=0)
+    model = SAC(
+        HeavyTailedSACPolicy,
+        env,
+        policy_kwargs={"family": family, "net_arch": [64, 64]},
+        gamma=0.95,
+        learning_starts=300,
+        device="cpu",
+        seed=0,
+    )
+    untrained, _ = evaluate_policy(model, env, n_eval_episodes=50, deterministic=True)
+    model.learn(5_000)
+    trained, _ = evaluate_policy(model, env, n_eval_episodes=50, deterministic=True)
+    assert untrained < -10
+    assert trained > -2.5

@@ -10,6 +10,7 @@ import json
 import os
 import sys
 from collections.abc import Sequence
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -316,8 +317,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "demonstrations": _demonstrations,
         "sweep": _sweep,
     }[args.command]
+    # the commands that train stop cleanly at a checkpoint; the others stop at once
+    trains = args.command in ("train", "reproduce", "tune", "sweep")
     try:
-        with handle_signals():
+        with handle_signals() if trains else nullcontext():
             return command(args)
     except HtspgError as exc:
         print(f"htspg: error: {exc}", file=sys.stderr)
@@ -392,7 +395,7 @@ def _list(args: argparse.Namespace) -> int:
     for name, env_id in ENV_IDS.items():
         print(f"  {name:<22} {env_id}")
     print("algorithms:  " + ", ".join(ALGORITHMS))
-    print("peers:       sb3-ppo (every family), sb3-sac (gaussian); need htspg[sb3]")
+    print("peers:       sb3-ppo, sb3-sac (every family); need htspg[sb3]")
     print("policies:    " + ", ".join(family_names()))
     return 0
 

@@ -21,18 +21,39 @@ How it behaves inside SB3:
   estimate's value is unbiased at the rollout policy, but its expected gradient there is zero
   (the score has zero mean), so unlike a closed form it does not push the scale up; it only
   acts once the policy has moved away from the one that sampled the actions.
-- **Shape parameters** (``nu`` of ``student-t``, ``beta`` of ``gen-gaussian``) pass through
+- **Shape parameters** (``nu`` of ``student-t``, ``shape`` (β) of ``gen-gaussian``) pass through
   ``policy_kwargs={"family": "student-t", "family_kwargs": {"nu": 3.0}}``; both are stored
   with the model, so ``save``/``load`` restore the same family.
+
+``SAC(HeavyTailedSACPolicy, env, policy_kwargs={"family": "student-t"})`` does the same for
+SB3's SAC: :class:`HeavyTailedSACPolicy` is SB3's ``SACPolicy`` whose actor
+(:class:`HeavyTailedActor`, SB3's SAC ``Actor``) draws ``a = tanh(μ(s) + σ(s) ε)`` with ``ε``
+from the family's standard form (:class:`SquashedHeavyTailedDistribution`). As in SB3's SAC, the
+log-scale is a state-dependent head clamped to ``[LOG_STD_MIN, LOG_STD_MAX] = [-20, 2]``,
+``deterministic=True`` gives ``tanh(μ(s))``, samples are reparameterized (so the actor loss
+reaches ``μ`` and ``σ`` through the action), and the entropy for the automatic temperature is
+the sampled ``-log π(a | s)``, so no closed form is needed. The log-probability includes the
+tanh change of variables, ``log π(a) = log p(u) - Σ log(1 - tanh(u)²)``, with SB3's
+``+ ε`` inside the logarithm by default (``squash_epsilon=1e-6``): it bounds the correction by
+``log(1/ε)`` ≈ 13.8 nats a dimension when ``tanh`` saturates, which heavy tails do often
+(a Cauchy at σ = 1 puts 7% of its samples beyond ``|u| = 9``, where ``tanh(u)`` is ``±1`` in
+float32). ``squash_epsilon=0`` gives the exact correction in the overflow-free form
+``2 (log 2 - |u| - softplus(-2 |u|))``, finite for every finite ``u``.
+With the ``gaussian`` family the policy is SB3's ``MlpPolicy`` exactly: same networks, same
+random draws, same losses.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import torch
 from gymnasium import spaces
 from torch import Tensor, nn
 from torch.distributions import Distribution as TorchDistribution
+from torch.distributions import StudentT
+from torch.nn.functional import softplus
 
 from htspg.distributions import Family, make_family
 from htspg.errors import HtspgError
@@ -46,11 +67,19 @@ try:
     from stable_baselines3.common.distributions import (
         DiagGaussianDistribution,
         Distribution,
+        TanhBijector,
         sum_independent_dims,
     )
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.preprocessing import get_action_dim
-    from stable_baselines3.common.type_aliases import Schedule
+    from stable_baselines3.common.torch_layers import (
+        BaseFeaturesExtractor,
+        CombinedExtractor,
+        FlattenExtractor,
+        NatureCNN,
+    )
+    from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+    from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor, SACPolicy
 except ImportError as exc:
     raise MissingExtraError(
         "htspg.sb3 needs Stable-Baselines3, which is not installed: "
@@ -167,6 +196,11 @@ class HeavyTailedPolicy(ActorCriticPolicy):
             )
         if kwargs.get("use_sde"):
             raise HtspgError("HeavyTailedPolicy does not support gSDE (use_sde=True)")
+        check_observation_space(
+            "HeavyTailedPolicy",
+            observation_space,
+            kwargs.get("features_extractor_class", FlattenExtractor),
+        )
         # Set before ActorCriticPolicy.__init__, which calls _build.
         self.family = make_family(family, **{k: float(v) for k, v in (family_kwargs or {}).items()})
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
@@ -187,4 +221,341 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         return data
 
 
-__all__ = ["HeavyTailedDistribution", "HeavyTailedPolicy", "MissingExtraError"]
+#: SB3's preprocessing takes these observation spaces (a Dict holds them, one level deep)
+_SB3_OBSERVATION_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
+
+
+def check_observation_space(
+    policy: str, observation_space: spaces.Space, extractor: type[BaseFeaturesExtractor]
+) -> None:
+    """Refuse an observation space the policy's features extractor cannot take.
+
+    SB3's ``FlattenExtractor`` and ``NatureCNN`` (the default extractors of ``MlpPolicy`` and
+    ``CnnPolicy``) take one tensor, so a :class:`~gymnasium.spaces.Dict` space needs a
+    dict-aware extractor such as SB3's ``CombinedExtractor`` (what its ``MultiInputPolicy``
+    uses), and ``CombinedExtractor`` needs a ``Dict``. Spaces SB3 cannot preprocess at all
+    (``Tuple``, ``Sequence``, ``Graph``, ``Text``) are refused whatever the extractor.
+
+    Raises:
+        HtspgError: naming the space and the fix.
+    """
+    if isinstance(observation_space, spaces.Dict):
+        if isinstance(extractor, type) and issubclass(extractor, FlattenExtractor | NatureCNN):
+            raise HtspgError(
+                f"{policy} got a Dict observation space {observation_space}, which SB3's "
+                f"{extractor.__name__} (the default features extractor) cannot take: pass "
+                'policy_kwargs={"features_extractor_class": CombinedExtractor} (from '
+                "stable_baselines3.common.torch_layers; SB3's MultiInputPolicy uses it), or "
+                "flatten the observations with gymnasium.wrappers.FlattenObservation"
+            )
+        return
+    if not isinstance(observation_space, _SB3_OBSERVATION_SPACES):
+        raise HtspgError(
+            f"{policy} got the observation space {observation_space}, which Stable-Baselines3 "
+            "cannot preprocess (it takes Box, Discrete, MultiDiscrete, MultiBinary, or a Dict "
+            "of these with features_extractor_class=CombinedExtractor): flatten the "
+            "observations with gymnasium.wrappers.FlattenObservation"
+        )
+    if isinstance(extractor, type) and issubclass(extractor, CombinedExtractor):
+        raise HtspgError(
+            f"{policy} got features_extractor_class=CombinedExtractor, which needs a Dict "
+            f"observation space, not {observation_space}: leave features_extractor_class at "
+            "its default (FlattenExtractor)"
+        )
+
+
+#: the standard noise ε of a SAC sample is clipped to ±NOISE_BOUND: only a Student-t with
+#: ν < 1 ever draws that far (tanh saturates beyond |u| ≈ 9), and beyond it the family's
+#: log-density would overflow float32
+NOISE_BOUND = 1e15
+#: the range of a learnable Student-t ν (``learn_nu=True``), clamped as SB3 clamps the
+#: log-scale: below ν = 1 the reparameterized gradient through torch's Gamma sampler is too
+#: often NaN in float32 (at ν = 0.5, in 3 of 20 batches of 5·10⁵ samples), and above ν = 100
+#: the Student-t is a Gaussian for SAC's purposes
+NU_MIN, NU_MAX = 1.0, 100.0
+
+
+class SquashedHeavyTailedDistribution(HeavyTailedDistribution):
+    """An htspg family squashed by ``tanh``: SB3's ``SquashedDiagGaussianDistribution`` for any
+    family.
+
+    An action is ``a = tanh(u)`` with ``u = μ + σ ε`` and ``ε`` from the family's standard form,
+    reparameterized (gradients reach ``μ`` and ``σ`` through ``u``; with a learnable Student-t
+    ``ν``, torch's ``StudentT.rsample`` also reaches ``ν`` through its Gamma sampler). The
+    log-probability is the change of variables
+
+        ``log π(a) = Σ_d [log p(u_d) - log(1 - tanh(u_d)² + ε_sq)]``
+
+    with ``ε_sq = epsilon`` (SB3's ``1e-6`` by default, computed exactly as SB3 does, from
+    ``a``), or with the exact ``log(1 - tanh(u)²) = 2 (log 2 - |u| - softplus(-2|u|))`` when
+    ``epsilon=0``. Neither is ever NaN or infinite for a finite ``u``.
+
+    Args:
+        action_dim: the number of action dimensions.
+        family: the policy family (:func:`htspg.distributions.make_family`).
+        epsilon: ``ε_sq`` above; ``0`` for the exact correction.
+    """
+
+    def __init__(self, action_dim: int, family: Family, epsilon: float = 1e-6) -> None:
+        super().__init__(action_dim, family)
+        if not epsilon >= 0:
+            raise HtspgError(f"squash_epsilon={epsilon} must be >= 0")
+        self.epsilon = float(epsilon)
+        self.pre_tanh: Tensor | None = None
+        self.nu: Tensor | None = None
+
+    def proba_distribution_net(  # type: ignore[override]
+        self, latent_dim: int, log_std_init: float = 0.0
+    ) -> tuple[nn.Module, nn.Module]:
+        """SAC's heads: linear maps ``latent -> μ`` and ``latent -> log σ`` (state-dependent).
+
+        :class:`HeavyTailedActor` does not call this: SB3's ``Actor`` builds the same two heads.
+        """
+        return nn.Linear(latent_dim, self.action_dim), nn.Linear(latent_dim, self.action_dim)
+
+    def proba_distribution(  # type: ignore[override]
+        self, mean_actions: Tensor, log_std: Tensor, nu: Tensor | None = None
+    ) -> SquashedHeavyTailedDistribution:
+        """Set ``μ = mean_actions``, ``σ = exp(log_std)`` (both ``[batch, action_dim]``), and
+        for a learnable Student-t its ``ν`` (``[action_dim]``)."""
+        self.location = mean_actions
+        self.scale = mean_actions.new_ones(mean_actions.shape) * log_std.exp()
+        self.nu = nu
+        self.distribution = self._family(mean_actions, self.scale)
+        return self
+
+    def _family(self, loc: Tensor, scale: Tensor) -> TorchDistribution:
+        if self.nu is None:
+            return self.family.distribution(loc, scale)
+        return StudentT(self.nu, loc, scale)
+
+    def log_prob(self, actions: Tensor, pre_tanh: Tensor | None = None) -> Tensor:
+        """``log π(actions)`` summed over dimensions; ``pre_tanh`` is ``u`` if known (else
+        ``atanh`` of the actions, clipped inside ``(-1, 1)`` as SB3 does)."""
+        if pre_tanh is None:
+            pre_tanh = TanhBijector.inverse(actions)
+        log_prob = sum_independent_dims(self.distribution.log_prob(pre_tanh))
+        log_prob -= torch.sum(self.log_det_jacobian(pre_tanh, actions), dim=1)
+        return log_prob
+
+    def log_det_jacobian(self, pre_tanh: Tensor, actions: Tensor) -> Tensor:
+        """``log(1 - tanh(u)² + ε_sq)`` per dimension (exact and stable at ``ε_sq = 0``)."""
+        if self.epsilon > 0:
+            return torch.log(1 - actions**2 + self.epsilon)  # SB3's own expression
+        u = pre_tanh.abs()
+        return 2.0 * (math.log(2.0) - u - softplus(-2.0 * u))
+
+    def entropy(self) -> None:  # type: ignore[override]
+        """``None``: SAC estimates the entropy by ``-log π`` of its reparameterized samples."""
+        return None
+
+    def sample(self) -> Tensor:
+        """A reparameterized ``tanh(μ + σ ε)``; ``u = μ + σ ε`` is kept in ``pre_tanh``."""
+        zeros = torch.zeros_like(self.location)
+        standard = self._family(zeros, torch.ones_like(self.location))
+        noise = standard.rsample() if standard.has_rsample else standard.sample()
+        noise = noise.clamp(-NOISE_BOUND, NOISE_BOUND)
+        # the order of torch's Normal.rsample, so that the gaussian family is SB3's bit for bit
+        self.pre_tanh = self.location + noise * self.scale
+        return torch.tanh(self.pre_tanh)
+
+    def mode(self) -> Tensor:
+        """``tanh(μ)``, SB3's deterministic action."""
+        self.pre_tanh = self.location
+        return torch.tanh(self.location)
+
+    def actions_from_params(  # type: ignore[override]
+        self,
+        mean_actions: Tensor,
+        log_std: Tensor,
+        deterministic: bool = False,
+        nu: Tensor | None = None,
+    ) -> Tensor:
+        """Squashed actions of the distribution with these parameters."""
+        self.proba_distribution(mean_actions, log_std, nu)
+        return self.get_actions(deterministic=deterministic)
+
+    def log_prob_from_params(  # type: ignore[override]
+        self, mean_actions: Tensor, log_std: Tensor, nu: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """A reparameterized squashed action and its log-probability (from its ``u``)."""
+        actions = self.actions_from_params(mean_actions, log_std, nu=nu)
+        return actions, self.log_prob(actions, self.pre_tanh)
+
+
+def _family_from_kwargs(
+    family: str, family_kwargs: dict[str, float] | None, learn_nu: bool, owner: str
+) -> Family:
+    resolved = make_family(family, **{k: float(v) for k, v in (family_kwargs or {}).items()})
+    if learn_nu:
+        if resolved.name != "student-t":
+            raise HtspgError(f"{owner}: learn_nu=True needs family='student-t', not {family!r}")
+        nu = resolved.params["nu"]
+        if not NU_MIN <= nu <= NU_MAX:
+            raise HtspgError(
+                f"{owner}: a learnable nu starts inside [{NU_MIN:g}, {NU_MAX:g}], not nu={nu:g}"
+            )
+    return resolved
+
+
+_GSDE_MESSAGE = (
+    "{} does not support gSDE (use_sde=True): gSDE's exploration noise is Gaussian by "
+    "construction; leave use_sde at False"
+)
+
+
+class HeavyTailedActor(Actor):
+    """SB3's SAC :class:`~stable_baselines3.sac.policies.Actor` with a tanh-squashed htspg
+    family (:class:`SquashedHeavyTailedDistribution`) in place of the squashed Gaussian.
+
+    SB3 builds the networks (the latent MLP, the ``mu`` and state-dependent ``log_std`` heads,
+    the log-scale clamp to ``[-20, 2]``); this class swaps the distribution and, with
+    ``learn_nu=True``, adds a state-independent Student-t ``log ν`` per action dimension
+    (``ν`` clamped to ``[NU_MIN, NU_MAX]``), trained by the actor's optimizer.
+
+    Args:
+        family: a registered family name.
+        family_kwargs: its shape parameters (the initial ``ν`` with ``learn_nu``).
+        learn_nu: learn the Student-t degrees of freedom.
+        squash_epsilon: ``ε_sq`` of :class:`SquashedHeavyTailedDistribution`.
+        **kwargs: SB3's ``Actor`` arguments (``use_sde=True`` is refused).
+    """
+
+    action_dist: SquashedHeavyTailedDistribution  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        *args: Any,
+        family: str = "cauchy",
+        family_kwargs: dict[str, float] | None = None,
+        learn_nu: bool = False,
+        squash_epsilon: float = 1e-6,
+        **kwargs: Any,
+    ) -> None:
+        if kwargs.get("use_sde"):
+            raise HtspgError(_GSDE_MESSAGE.format("HeavyTailedActor"))
+        resolved = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedActor")
+        super().__init__(*args, **kwargs)
+        self.family = resolved
+        self.learn_nu = bool(learn_nu)
+        action_dim = get_action_dim(self.action_space)
+        self.action_dist = SquashedHeavyTailedDistribution(action_dim, resolved, squash_epsilon)
+        if self.learn_nu:
+            self.log_nu = nn.Parameter(torch.full((action_dim,), math.log(resolved.params["nu"])))
+
+    @property
+    def nu(self) -> Tensor | None:
+        """The learned Student-t ``ν`` per action dimension (``None`` unless ``learn_nu``)."""
+        if not self.learn_nu:
+            return None
+        return self.log_nu.clamp(math.log(NU_MIN), math.log(NU_MAX)).exp()
+
+    def get_action_dist_params(self, obs: PyTorchObs) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
+        """SB3's ``(μ, clamped log σ, {})``, plus ``{"nu": ν}`` with a learnable ``ν``."""
+        mean_actions, log_std, kwargs = super().get_action_dist_params(obs)
+        if self.learn_nu:
+            kwargs = {**kwargs, "nu": self.nu}
+        return mean_actions, log_std, kwargs
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            family=self.family.name,
+            family_kwargs=dict(self.family.params),
+            learn_nu=self.learn_nu,
+            squash_epsilon=self.action_dist.epsilon,
+        )
+        return data
+
+
+class HeavyTailedSACPolicy(SACPolicy):
+    """SB3's SAC policy (actor and twin critics) with a tanh-squashed htspg family as the actor's
+    action distribution.
+
+    Use it as ``SAC(HeavyTailedSACPolicy, env, policy_kwargs={"family": "student-t"})``. Every
+    other keyword is :class:`~stable_baselines3.sac.policies.SACPolicy`'s (``net_arch``,
+    ``activation_fn``, ``n_critics``, ``share_features_extractor``, ``features_extractor_class``,
+    ...), except gSDE (``use_sde``), which is specific to the Gaussian.
+
+    Args:
+        observation_space: the observation space (a ``Dict`` needs
+            ``features_extractor_class=CombinedExtractor``).
+        action_space: a :class:`gymnasium.spaces.Box` (SB3 rescales ``[-1, 1]`` to its bounds).
+        lr_schedule: the learning-rate schedule (given by the algorithm).
+        family: a registered family name (:func:`htspg.distributions.family_names`).
+        family_kwargs: the family's shape parameters, e.g. ``{"nu": 3.0}`` for ``student-t``.
+        learn_nu: learn the Student-t ``ν`` (starting at ``family_kwargs["nu"]``, default 2).
+        squash_epsilon: the ``ε`` in SB3's squashing correction ``log(1 - a² + ε)``; ``0`` for
+            the exact correction.
+        **kwargs: passed to ``SACPolicy``.
+    """
+
+    actor: HeavyTailedActor
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        *,
+        family: str = "cauchy",
+        family_kwargs: dict[str, float] | None = None,
+        learn_nu: bool = False,
+        squash_epsilon: float = 1e-6,
+        **kwargs: Any,
+    ) -> None:
+        if not isinstance(action_space, spaces.Box):
+            raise HtspgError(
+                f"HeavyTailedSACPolicy needs a continuous (Box) action space, got {action_space}"
+            )
+        if kwargs.get("use_sde"):
+            raise HtspgError(_GSDE_MESSAGE.format("HeavyTailedSACPolicy"))
+        check_observation_space(
+            "HeavyTailedSACPolicy",
+            observation_space,
+            kwargs.get("features_extractor_class", FlattenExtractor),
+        )
+        if not squash_epsilon >= 0:
+            raise HtspgError(f"squash_epsilon={squash_epsilon} must be >= 0")
+        # Set before SACPolicy.__init__, which calls _build and so make_actor.
+        self.family = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedSACPolicy")
+        self.learn_nu = bool(learn_nu)
+        self.squash_epsilon = float(squash_epsilon)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        """SB3's actor construction, with :class:`HeavyTailedActor` as the class."""
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return HeavyTailedActor(
+            **actor_kwargs,
+            family=self.family.name,
+            family_kwargs=dict(self.family.params),
+            learn_nu=self.learn_nu,
+            squash_epsilon=self.squash_epsilon,
+        ).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            family=self.family.name,
+            family_kwargs=dict(self.family.params),
+            learn_nu=self.learn_nu,
+            squash_epsilon=self.squash_epsilon,
+        )
+        return data
+
+
+__all__ = [
+    "LOG_STD_MAX",
+    "LOG_STD_MIN",
+    "NOISE_BOUND",
+    "NU_MAX",
+    "NU_MIN",
+    "HeavyTailedActor",
+    "HeavyTailedDistribution",
+    "HeavyTailedPolicy",
+    "HeavyTailedSACPolicy",
+    "MissingExtraError",
+    "SquashedHeavyTailedDistribution",
+    "check_observation_space",
+]

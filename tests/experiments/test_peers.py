@@ -56,8 +56,7 @@ def _tiny_figure(env: str, steps: int, every: int) -> Figure:
 def test_peer_configs_are_validated() -> None:
     config = make_config("mario", "sb3-ppo", "gaussian", max_env_steps=100)
     assert config.algo == "sb3-ppo"
-    with pytest.raises(HtspgError, match="Gaussian policy only"):
-        make_config("mario", "sb3-sac", "cauchy", max_env_steps=100)
+    assert make_config("mario", "sb3-sac", "cauchy", max_env_steps=100).policy == "cauchy"
     assert make_config("mario", "sb3-ppo", "student-t", max_env_steps=100).policy == "student-t"
     with pytest.raises(HtspgError, match="step budget"):
         make_config("mario", "sb3-ppo", "gaussian", iterations=10)  # an iteration budget only

@@ -33,18 +33,14 @@ class SB3PPO:
 
 @dataclass
 class SB3SAC:
-    """Stable-Baselines3's SAC with its default hyperparameters and its tanh-squashed
-    Gaussian policy."""
+    """Stable-Baselines3's SAC with its default hyperparameters: SB3's tanh-squashed Gaussian
+    ``MlpPolicy`` for the Gaussian, :class:`htspg.sb3.HeavyTailedSACPolicy` (the family squashed
+    by tanh) for every other family, one environment copy."""
 
     name: ClassVar[str] = "sb3-sac"
 
     def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget; its SAC policy is a Gaussian."""
-        if config.policy != "gaussian":
-            raise HtspgError(
-                f"sb3-sac has a (tanh-squashed) Gaussian policy only, not {config.policy!r}; "
-                "sb3-ppo takes every family"
-            )
+        """SB3 trains to a step budget."""
         _check_budget(config)
 
 

@@ -8,7 +8,9 @@ heavy-tailed policies. A peer is an ordinary
 :class:`~htspg.experiments.config.TrainConfig` with ``algo`` ``sb3-ppo`` or ``sb3-sac``:
 ``sb3-ppo`` with policy ``gaussian`` is SB3's own ``MlpPolicy`` (diagonal Gaussian), with any
 other family :class:`htspg.sb3.HeavyTailedPolicy` (same networks, same initial scale
-``log_std_init = 0``); ``sb3-sac`` is SB3's tanh-squashed Gaussian only.
+``log_std_init = 0``); ``sb3-sac`` with ``gaussian`` is SB3's own SAC ``MlpPolicy``
+(tanh-squashed Gaussian), with any other family :class:`htspg.sb3.HeavyTailedSACPolicy` (the
+family squashed by tanh, SB3's SAC networks and log-scale head).
 :func:`htspg.experiments.training.train` hands such configs to :func:`train_peer`, so every
 executor runs them like any other job.
 
@@ -245,26 +247,28 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
 
     ``sb3-ppo`` steps :data:`PPO_ENVS` copies with SB3's 2048-step rollout split over them;
     its policy is SB3's ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedPolicy`
-    of the config's family (and shape parameter) otherwise. ``sb3-sac`` steps one copy.
+    of the config's family (and shape parameter) otherwise. ``sb3-sac`` steps one copy, with
+    SB3's SAC ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedSACPolicy` (the
+    family squashed by tanh, SB3's SAC networks) otherwise.
     """
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
     env_id = ENV_IDS[task.name]
-    if config.algo == "sb3-sac":
-        env = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed)
-        return sb3.SAC("MlpPolicy", env, seed=seed, device="cpu", verbose=0), env
-    env = make_vec_env(lambda: gym.make(env_id), n_envs=PPO_ENVS, seed=seed)
     policy: Any = "MlpPolicy"
     kwargs: dict[str, Any] = {}
     if config.policy != "gaussian":
-        from htspg.sb3 import HeavyTailedPolicy
+        from htspg.sb3 import HeavyTailedPolicy, HeavyTailedSACPolicy
 
-        policy = HeavyTailedPolicy
+        policy = HeavyTailedSACPolicy if config.algo == "sb3-sac" else HeavyTailedPolicy
         kwargs["policy_kwargs"] = {
             "family": config.policy,
             "family_kwargs": dict(config.family_params),
         }
+    if config.algo == "sb3-sac":
+        env = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed)
+        return sb3.SAC(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
+    env = make_vec_env(lambda: gym.make(env_id), n_envs=PPO_ENVS, seed=seed)
     model = sb3.PPO(
         policy, env, n_steps=PPO_ROLLOUT // PPO_ENVS, seed=seed, device="cpu", verbose=0, **kwargs
     )
