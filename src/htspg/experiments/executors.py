@@ -29,7 +29,7 @@ from functools import partial
 from typing import TYPE_CHECKING, Any, ClassVar, TextIO
 
 from htspg.errors import HtspgError, choice_error
-from htspg.experiments.stopping import forwarding, requested
+from htspg.experiments.stopping import forwarding, reinstall, requested
 
 if TYPE_CHECKING:
     from htspg.experiments.grid import Job
@@ -426,6 +426,7 @@ class RayExecutor(Executor):
                 options.update(address=self.address)
             try:
                 ray.init(**options)
+                reinstall()  # ray.init's SIGTERM handler would abort the driver
             except (ConnectionError, ValueError, RuntimeError) as exc:
                 where = self.address or "a new local instance"
                 raise HtspgError(

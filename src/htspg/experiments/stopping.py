@@ -107,6 +107,14 @@ def handle_signals() -> Iterator[None]:
         _state.installed, _state.signum, _state.abortable = False, None, False
 
 
+def reinstall() -> None:
+    """Put the stop handlers back where a library replaced them (``ray.init`` installs its
+    own SIGTERM handler in the driver, which aborts the process)."""
+    if _state.installed and threading.current_thread() is threading.main_thread():
+        for s in (*STOP_SIGNALS, FORWARD_SIGNAL):
+            signal.signal(s, _handle)
+
+
 def install_in_worker() -> None:
     """Install the stop handlers for good in a worker process (pool or Ray worker)."""
     if threading.current_thread() is not threading.main_thread():
@@ -160,5 +168,6 @@ __all__ = [
     "forwarding",
     "handle_signals",
     "install_in_worker",
+    "reinstall",
     "requested",
 ]
