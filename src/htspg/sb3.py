@@ -190,17 +190,7 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         family_kwargs: dict[str, float] | None = None,
         **kwargs: Any,
     ) -> None:
-        if not isinstance(action_space, spaces.Box):
-            raise HtspgError(
-                f"HeavyTailedPolicy needs a continuous (Box) action space, got {action_space}"
-            )
-        if kwargs.get("use_sde"):
-            raise HtspgError("HeavyTailedPolicy does not support gSDE (use_sde=True)")
-        check_observation_space(
-            "HeavyTailedPolicy",
-            observation_space,
-            kwargs.get("features_extractor_class", FlattenExtractor),
-        )
+        check_spaces("HeavyTailedPolicy", observation_space, action_space, kwargs)
         # Set before ActorCriticPolicy.__init__, which calls _build.
         self.family = make_family(family, **{k: float(v) for k, v in (family_kwargs or {}).items()})
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
@@ -223,6 +213,20 @@ class HeavyTailedPolicy(ActorCriticPolicy):
 
 #: SB3's preprocessing takes these observation spaces (a Dict holds them, one level deep)
 _SB3_OBSERVATION_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
+
+
+def check_spaces(
+    owner: str, observation_space: spaces.Space, action_space: spaces.Space, kwargs: dict
+) -> None:
+    """What both heavy-tailed policies refuse, each with its fix: a non-Box action space,
+    gSDE, and an observation space the features extractor cannot take."""
+    if not isinstance(action_space, spaces.Box):
+        raise HtspgError(f"{owner} needs a continuous (Box) action space, got {action_space}")
+    if kwargs.get("use_sde"):
+        raise HtspgError(_GSDE_MESSAGE.format(owner))
+    check_observation_space(
+        owner, observation_space, kwargs.get("features_extractor_class", FlattenExtractor)
+    )
 
 
 def check_observation_space(
@@ -398,6 +402,16 @@ def _family_from_kwargs(
     return resolved
 
 
+def _squashed_family(family: Family, learn_nu: bool, squash_epsilon: float) -> dict[str, Any]:
+    """The keywords that rebuild a squashed family's actor or policy (saved with a model)."""
+    return {
+        "family": family.name,
+        "family_kwargs": dict(family.params),
+        "learn_nu": learn_nu,
+        "squash_epsilon": squash_epsilon,
+    }
+
+
 _GSDE_MESSAGE = (
     "{} does not support gSDE (use_sde=True): gSDE's exploration noise is Gaussian by "
     "construction; leave use_sde at False"
@@ -459,12 +473,7 @@ class HeavyTailedActor(Actor):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            family=self.family.name,
-            family_kwargs=dict(self.family.params),
-            learn_nu=self.learn_nu,
-            squash_epsilon=self.action_dist.epsilon,
-        )
+        data.update(_squashed_family(self.family, self.learn_nu, self.action_dist.epsilon))
         return data
 
 
@@ -498,23 +507,13 @@ class HeavyTailedSACPolicy(SACPolicy):
         action_space: spaces.Space,
         lr_schedule: Schedule,
         *,
-        family: str = "cauchy",
-        family_kwargs: dict[str, float] | None = None,
         learn_nu: bool = False,
         squash_epsilon: float = 1e-6,
+        family: str = "cauchy",
+        family_kwargs: dict[str, float] | None = None,
         **kwargs: Any,
     ) -> None:
-        if not isinstance(action_space, spaces.Box):
-            raise HtspgError(
-                f"HeavyTailedSACPolicy needs a continuous (Box) action space, got {action_space}"
-            )
-        if kwargs.get("use_sde"):
-            raise HtspgError(_GSDE_MESSAGE.format("HeavyTailedSACPolicy"))
-        check_observation_space(
-            "HeavyTailedSACPolicy",
-            observation_space,
-            kwargs.get("features_extractor_class", FlattenExtractor),
-        )
+        check_spaces("HeavyTailedSACPolicy", observation_space, action_space, kwargs)
         if not squash_epsilon >= 0:
             raise HtspgError(f"squash_epsilon={squash_epsilon} must be >= 0")
         # Set before SACPolicy.__init__, which calls _build and so make_actor.
@@ -526,22 +525,12 @@ class HeavyTailedSACPolicy(SACPolicy):
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         """SB3's actor construction, with :class:`HeavyTailedActor` as the class."""
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return HeavyTailedActor(
-            **actor_kwargs,
-            family=self.family.name,
-            family_kwargs=dict(self.family.params),
-            learn_nu=self.learn_nu,
-            squash_epsilon=self.squash_epsilon,
-        ).to(self.device)
+        settings = _squashed_family(self.family, self.learn_nu, self.squash_epsilon)
+        return HeavyTailedActor(**actor_kwargs, **settings).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            family=self.family.name,
-            family_kwargs=dict(self.family.params),
-            learn_nu=self.learn_nu,
-            squash_epsilon=self.squash_epsilon,
-        )
+        data.update(_squashed_family(self.family, self.learn_nu, self.squash_epsilon))
         return data
 
 
