@@ -168,6 +168,17 @@ def _processes(title_prefix: bytes) -> list[int]:
     return pids
 
 
+def _lock_holder(seed_dir: Path) -> list[int]:
+    """The process that holds a run folder's lock (it writes its pid there), if any."""
+    from htspg.experiments.runfolder import LOCK_NAME
+
+    try:
+        pid = int((seed_dir / LOCK_NAME).read_text().split()[0])
+    except (OSError, IndexError, ValueError):
+        return []
+    return [pid] if _alive(pid) else []
+
+
 def _run_in_thread(fn: Callable[[], list[JobResult]]) -> tuple[threading.Thread, dict]:
     box: dict[str, Any] = {}
 
@@ -220,9 +231,10 @@ def test_killed_ray_worker_is_retried_and_nothing_is_duplicated(
     grid = Grid.from_dict(LONG)
     jobs = grid.expand(tmp_path)
     thread, box = _run_in_thread(lambda: RayExecutor().run(jobs, progress=False))
-    victim = jobs[0]
-    title = f"ray::htspg {victim.label}".encode()
-    _kill_mid_run(victim.seed_dirs()[0], lambda: _processes(title))
+    seed_dir = jobs[0].seed_dirs()[0]
+    # the worker is the process holding the run folder's lock: found by what it writes, not
+    # by a process title that another Ray instance on the machine may share
+    _kill_mid_run(seed_dir, lambda: _lock_holder(seed_dir))
     thread.join(timeout=600)
     assert not thread.is_alive() and "error" not in box, box.get("error")
     results = box["results"]
@@ -259,7 +271,10 @@ def test_killed_pool_worker_resumes_from_checkpoint(
     grid = Grid.from_dict(LONG)
     jobs = grid.expand(tmp_path)
     thread, box = _run_in_thread(lambda: ProcessExecutor(workers=2).run(jobs, progress=False))
-    _kill_mid_run(jobs[0].seed_dirs()[0], lambda: _pool_workers(os.getpid())[:1])
+    seed_dir = jobs[0].seed_dirs()[0]
+    _kill_mid_run(
+        seed_dir, lambda: [p for p in _lock_holder(seed_dir) if p in _pool_workers(os.getpid())]
+    )
     thread.join(timeout=600)
     assert not thread.is_alive() and "error" not in box, box.get("error")
     assert [r.status for r in box["results"]] == ["done", "done"]
