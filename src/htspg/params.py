@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import inspect
 import math
 import textwrap
@@ -29,6 +30,13 @@ from htspg.errors import HtspgError
 
 def field_docs(cls: type) -> dict[str, str]:
     """The docstring of every field of ``cls`` and of its dataclass bases, by field name."""
+    return dict(_field_docs(cls))
+
+
+@functools.cache
+def _field_docs(cls: type) -> dict[str, str]:
+    # Read once per class: finding a class's source parses its whole module, and configs,
+    # flags and run-folder checks ask for the same classes' fields again and again.
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):
         try:
