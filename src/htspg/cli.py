@@ -91,8 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def train_flags() -> dict[str, list[str]]:
-    """The destinations of ``htspg train``'s generated flags: run-level, algorithm, family."""
+def _train_params() -> tuple[list[Any], dict[str, list[Any]], dict[str, list[Any]]]:
+    """What ``htspg train`` has flags for: the run-level fields, every learner's
+    hyperparameters and every family's shape parameters (by learner and by family)."""
     from htspg.distributions import family_names, family_params
     from htspg.experiments.config import TrainConfig, run_fields
     from htspg.experiments.learners import learner_names, params_class
@@ -101,19 +102,13 @@ def train_flags() -> dict[str, list[str]]:
     run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
     algos = {a: params_of(params_class(a)) for a in learner_names()}
     families = {f: family_params(f) for f in family_names()}
-    return {
-        "run": [p.name for p in run],
-        "algo": sorted({p.name for ps in algos.values() for p in ps}),
-        "family": sorted({p.name for ps in families.values() for p in ps}),
-    }
+    return run, algos, families
 
 
 def _add_train(sub: Any) -> None:
-    from htspg.distributions import family_names, family_params
-    from htspg.experiments.config import TrainConfig, run_fields
-    from htspg.experiments.learners import learner_names, params_class
+    from htspg.distributions import family_names
+    from htspg.experiments.learners import learner_names
     from htspg.flags import add_param_flags, grouped
-    from htspg.params import params_of
 
     t = sub.add_parser(
         "train",
@@ -125,7 +120,7 @@ def _add_train(sub: Any) -> None:
         epilog=_defaults_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
+    run, algos, families = _train_params()
     for p in run:
         if p.name in ("env", "algo", "policy"):
             choices = {"algo": learner_names(), "policy": family_names()}.get(p.name)
@@ -133,12 +128,10 @@ def _add_train(sub: Any) -> None:
             t.add_argument(p.flag, default=p.default, help=f"{p.doc}{listed} (default {p.default})")
     t.add_argument("--seeds", default="0", help="seeds, e.g. 0-9 or 0,3,5 (default 0)")
     add_param_flags(t, [(p, []) for p in run], skip=("env", "algo", "policy", "seeds"))
-    algos = {a: params_of(params_class(a)) for a in learner_names()}
     add_param_flags(
         t.add_argument_group("algorithm hyperparameters ([which algorithms take it])"),
         grouped(algos),
     )
-    families = {f: family_params(f) for f in family_names()}
     add_param_flags(t.add_argument_group("policy family parameters"), grouped(families))
     t.add_argument("--out", default="runs", help="output folder (default runs)")
     t.add_argument("--restart", action="store_true", help="ignore existing checkpoints, start over")
@@ -342,8 +335,10 @@ def _train(args: argparse.Namespace) -> int:
     from htspg.experiments.training import train
     from htspg.flags import given
 
-    names = [n for group in train_flags().values() for n in group]
-    values = given(args, [n for n in names if n not in ("env", "algo", "policy", "seeds")])
+    run, algos, families = _train_params()
+    params = [*run, *(p for ps in (*algos.values(), *families.values()) for p in ps)]
+    fixed = ("env", "algo", "policy", "seeds")
+    values = given(args, {p.name for p in params if p.name not in fixed})
     config = make_config(args.env, args.algo, args.policy, seeds=parse_seeds(args.seeds), **values)
     result = train(config, args.out, restart=args.restart)
     if args.json:

@@ -53,6 +53,7 @@ from htspg.experiments.config import TrainConfig
 from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import PEERS
 from htspg.experiments.runfolder import (
+    STREAMS,
     RunResult,
     TrainOptions,
     check_writable,
@@ -75,8 +76,6 @@ SB3_CLASSES = {"sb3-ppo": "PPO", "sb3-sac": "SAC"}
 PPO_ENVS = 8
 #: SB3's default rollout length of PPO (``n_steps`` with one environment)
 PPO_ROLLOUT = 2048
-#: the streams of a seed, as the native runner draws them (the peers use eval and final)
-STREAMS = ("init", "train", "eval", "final")
 
 
 def require_sb3() -> Any:

@@ -42,6 +42,10 @@ from htspg.experiments.store import (
 from htspg.params import params_of
 from htspg.policies import Policy
 
+#: each seed's random streams, spawned in this order from ``SeedSequence(seed)``: the initial
+#: parameters, training, the periodic evaluations, the final evaluation (every trainer draws
+#: its evaluation episodes from the same streams, so their success measures agree)
+STREAMS = ("init", "train", "eval", "final")
 #: ``config.json`` keys that describe the run folder rather than configure the run
 RECORD_KEYS = ("seed", "task", "num_params", "htspg_version")
 #: keys of the flat config.json written before the nested parameters (htspg 0.1), renamed
@@ -377,6 +381,7 @@ class Trainer(Protocol):
 __all__ = [
     "FinishedRun",
     "RunResult",
+    "STREAMS",
     "TrainOptions",
     "Trainer",
     "budget_used",

@@ -28,6 +28,7 @@ from htspg.experiments import stopping
 from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
 from htspg.experiments.evaluation import evaluate
 from htspg.experiments.runfolder import (
+    STREAMS,
     RunResult,
     TrainOptions,
     budget_used,
@@ -50,12 +51,11 @@ from htspg.experiments.store import (
     write_json,
     write_progress,
 )
-from htspg.experiments.tensorboard import NoLog, make_log
+from htspg.experiments.tensorboard import NoLog, TensorBoardLog, make_log
 from htspg.imitation import behaviour_clone
 from htspg.policies import Policy
 
 CHECKPOINT_SECONDS = 30.0
-STREAMS = ("init", "train", "eval", "final")
 
 
 @dataclass
@@ -214,32 +214,39 @@ class SeedRun:
         stats: Any,
         i: int,
         state: dict[str, np.ndarray],
-        task: BatchedTask,
+        training: dict[str, np.ndarray],
         wall_s: float,
     ) -> None:
-        """Count seed ``i``'s share of iteration ``k`` and append its progress row."""
-        batch = stats.batch
+        """Count seed ``i``'s share of iteration ``k`` and append its progress row
+        (``training``: the batch's per-seed cells, :func:`training_cells`)."""
         self.iteration = k
         self.env_steps += int(stats.env_steps[i])
         self.trajectories += int(stats.trajectories[i])
         self.wall_s = wall_s
-        events = {name: batch.per_seed(v) for name, v in batch.events.items()}
         row: dict[str, Any] = {
             "iteration": k,
             "env_steps": self.env_steps,
             "trajectories": self.trajectories,
-            "mean_return": float(batch.per_seed(batch.episode_return)[i]),
-            "success_rate": float(events[task.success_event][i]),
+            **{column: float(values[i]) for column, values in training.items()},
             "estimate_norm": float(stats.estimate_norm[i]),
             "grad_norm": float(stats.direction_norm[i]),
             "theta_norm": float(np.linalg.norm(state["theta"][i])),
             "wall_s": self.wall_s,
         }
-        for name, values in events.items():
-            if name != task.success_event:
-                row[f"{name}_rate"] = float(values[i])
         self.rows.append(row)
         self.state = {key: value[i] for key, value in state.items()}
+
+
+def training_cells(task: BatchedTask, batch: Any) -> dict[str, np.ndarray]:
+    """The training batch's progress cells of every seed, once per iteration: the mean
+    return, the success rate and each other event's rate."""
+    events = {name: batch.per_seed(v) for name, v in batch.events.items()}
+    cells = {
+        "mean_return": batch.per_seed(batch.episode_return),
+        "success_rate": events[task.success_event],
+    }
+    cells.update({f"{n}_rate": v for n, v in events.items() if n != task.success_event})
+    return cells
 
 
 def _note(message: str) -> None:
@@ -336,10 +343,10 @@ class GroupRun:
         comp: Components,
         group: list[SeedRun],
         bar: Any,
-        board: Any = None,
+        board: TensorBoardLog | NoLog,
     ):
         self.config, self.comp, self.bar = config, comp, bar
-        self.board = NoLog() if board is None else board  # TensorBoard (--tensorboard)
+        self.board = board  # --tensorboard's event folders (NoLog: none)
         self.columns = progress_columns(comp.task)
         self.members = list(group)
         self.state = {k: np.stack([r.state[k] for r in group]) for k in group[0].state}
@@ -371,8 +378,9 @@ class GroupRun:
                     run.rngs["train"].bit_generator.state = before
                 self._stop(k - 1)
             elapsed = time.perf_counter() - self.t0
+            training = training_cells(self.comp.task, stats.batch)
             for i, run in enumerate(self.members):
-                run.record(k, stats, i, self.state, self.comp.task, self.wall0[run.seed] + elapsed)
+                run.record(k, stats, i, self.state, training, self.wall0[run.seed] + elapsed)
             done = np.array(
                 [budget_used(self.config, r.iteration, r.env_steps) for r in self.members]
             )

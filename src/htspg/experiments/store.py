@@ -60,18 +60,23 @@ def read_json(path: Path, advice: str | None = None) -> Any:
     default :func:`way_out` for the files of a run folder)."""
     path = Path(path)
     advice = way_out(path) if advice is None else advice
-    try:
-        text = path.read_bytes().decode()
-    except OSError as exc:
-        raise DamagedFileError(path, exc.strerror or str(exc), advice) from exc
-    except UnicodeDecodeError as exc:
-        raise DamagedFileError(path, "it is not text (garbage bytes)", advice) from exc
+    text = _read_text(path, advice)
     if not text.strip():
         raise DamagedFileError(path, "it is empty", advice)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise DamagedFileError(path, f"it is not valid JSON ({exc})", advice) from exc
+
+
+def _read_text(path: Path, advice: str) -> str:
+    """A file's text; one that cannot be read or is not text is a DamagedFileError."""
+    try:
+        return path.read_bytes().decode()
+    except OSError as exc:
+        raise DamagedFileError(path, exc.strerror or str(exc), advice) from exc
+    except UnicodeDecodeError as exc:
+        raise DamagedFileError(path, "it is not text (garbage bytes)", advice) from exc
 
 
 def read_summary(path: Path) -> dict[str, Any]:
@@ -126,13 +131,9 @@ def read_progress(path: Path) -> list[dict[str, float | None]]:
     """
     path = Path(path)
     advice = way_out(path)
+    text = _read_text(path, advice)
     try:
-        text = path.read_bytes().decode()
         lines = list(csv.reader(io.StringIO(text, newline="")))
-    except OSError as exc:
-        raise DamagedFileError(path, exc.strerror or str(exc), advice) from exc
-    except UnicodeDecodeError as exc:
-        raise DamagedFileError(path, "it is not text (garbage bytes)", advice) from exc
     except csv.Error as exc:
         raise DamagedFileError(path, f"it is not a CSV table ({exc})", advice) from exc
     if not lines:
