@@ -8,6 +8,7 @@ case trains a few thousand steps in a fresh Python process.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -15,14 +16,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from stable_baselines3 import PPO, SAC
 
-pytest.importorskip("rl_zoo3")
+import htspg.sb3
 
-from stable_baselines3 import PPO, SAC  # noqa: E402
-
-import htspg.sb3  # noqa: E402
-
-pytestmark = pytest.mark.slow
+# found, not imported: importing rl_zoo3 patches Gymnasium's wrappers (TimeLimit's info) for
+# the whole test session, which the vector-env tests would then see
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        importlib.util.find_spec("rl_zoo3") is None,
+        reason="rl-zoo3 is not installed (pip install -c constraints.txt '.[zoo]')",
+    ),
+]
 
 ENV_ID = "htspg/Mario1D-v0"
 #: the recipe's hyperparameter files, one per algorithm (the zoo's format: env id → values)
@@ -46,9 +52,7 @@ HYPERPARAMS = {
   buffer_size: 10000
 """,
 }
-CASES = [
-    algo for algo in HYPERPARAMS if algo != "sac" or hasattr(htspg.sb3, "HeavyTailedSACPolicy")
-]
+CASES = list(HYPERPARAMS)
 
 
 def _zoo(tmp_path: Path, module: str, *args: str) -> str:

@@ -24,16 +24,7 @@ import pytest
 from run_numbers import numbers_of_run
 
 from htspg.cli import main
-from htspg.experiments import runner
 from htspg.experiments.store import load_checkpoint, read_json, read_progress
-
-#: whether ``train`` finishes a seed again from its checkpoint when its summary.json is lost
-#: (runner.SeedRun.written_summary); without it such a seed would train past its budget
-REPAIRS = hasattr(runner.SeedRun, "written_summary")
-NEEDS_REPAIR = pytest.mark.skipif(
-    not REPAIRS,
-    reason="runner.SeedRun.open does not yet finish a seed again from its checkpoint",
-)
 
 #: 12 iterations of 2 seeds, a checkpoint every 2: writes at iterations 2, 4, ..., 10 and 12
 TRAIN = [
@@ -148,8 +139,8 @@ def _fill_disk_at(
         ("config.json", 1),  # before anything else is written
         ("checkpoint.npz", 2),  # the iteration-4 checkpoint
         ("progress.csv", 3),  # after the iteration-6 checkpoint: the table one behind it
-        pytest.param("progress.csv", 6, marks=NEEDS_REPAIR),  # the final one
-        pytest.param("summary.json", 1, marks=NEEDS_REPAIR),  # after the final checkpoint
+        pytest.param("progress.csv", 6),  # the final one
+        pytest.param("summary.json", 1),  # after the final checkpoint
     ],
 )
 def test_a_full_disk_mid_run_is_one_line_and_the_same_command_resumes(
@@ -346,14 +337,6 @@ def test_train_writes_a_damaged_summary_or_table_anew_or_names_the_way_out(
     """A finished seed's checkpoint holds all it takes to write both files again exactly
     (its final evaluation's stream is unused in it): wall time and all."""
     out, path = damaged
-    if not REPAIRS:
-        if path.name == "progress.csv":
-            pytest.skip("train reuses a finished seed without reading its progress.csv")
-        assert main(_train(out)) == 2
-        line = _one_line(capsys.readouterr().err)
-        assert line.startswith(f"htspg: error: cannot read {path}: it ")
-        assert f"delete {path.parent} and run the same htspg train command again" in line
-        return
     assert main(_train(out)) == 0
     notes = [
         line for line in capsys.readouterr().err.splitlines() if line.startswith("htspg: note:")
