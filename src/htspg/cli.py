@@ -192,6 +192,7 @@ def _add_reproduce(sub: Any) -> None:
         "budget) to the sparse 1-D panels; needs htspg[sb3]",
     )
     r.add_argument("--out", default="runs/reproduce", help="output folder")
+    _add_backend_argument(r)
     r.add_argument(
         "--seeds-per-job",
         type=_positive_int,
@@ -272,6 +273,18 @@ def _add_demonstrations(sub: Any) -> None:
     s = ds.add_parser("show", help="print a demonstrations file's episodes and provenance")
     s.add_argument("path", nargs="?", default=str(DEFAULT_PATH))
     s.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _add_backend_argument(parser: argparse.ArgumentParser) -> None:
+    from htspg.rollout import BACKENDS
+
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="compiled",
+        help="how the 1-D tasks' trajectories are played: compiled (numba, the default; "
+        "numpy where a task has no compiled form or numba is missing) or numpy (the reference)",
+    )
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
@@ -412,6 +425,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
+    figures = [catalog.with_backend(fig, args.backend) for fig in figures]
     from htspg.experiments.learners import PEERS
     from htspg.experiments.tuned_values import load_tuned
 

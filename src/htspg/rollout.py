@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from htspg import compiled
 from htspg.distributions import Family
 from htspg.envs.base import BatchedTask
 from htspg.policies import Policy
@@ -163,8 +164,27 @@ class Batch:
         return self.suffix_sums(discount ** self.t.astype(np.float64) * self.reward)
 
 
-def rollout(task: BatchedTask, policy: Policy, theta: Array, xi: RolloutNoise) -> Batch:
-    """Play the noise ``xi`` under parameters ``theta[S, d]``: every seed, every trajectory."""
+#: rollout backends: "compiled" (htspg.compiled, where it can run; else numpy), "numpy"
+BACKENDS = ("compiled", "numpy")
+
+
+def rollout(
+    task: BatchedTask,
+    policy: Policy,
+    theta: Array,
+    xi: RolloutNoise,
+    backend: str = "compiled",
+) -> Batch:
+    """Play the noise ``xi`` under parameters ``theta[S, d]``: every seed, every trajectory.
+
+    ``backend="compiled"`` plays it through :mod:`htspg.compiled` where that can run (numba
+    installed, a task with a compiled form, a linear or MLP location), and through the numpy
+    step loop otherwise; ``"numpy"`` always takes the numpy loop, the reference.
+    """
+    if backend == "compiled" and compiled.supports(task, policy):
+        return _compiled_batch(task, xi, compiled.play(task, policy, theta, xi))
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown rollout backend {backend!r}; allowed: {', '.join(BACKENDS)}")
     n_traj = xi.num_seeds * xi.batch_size
     actor = policy.numpy_actor(theta)
     # Arrays of the running trajectories only; they shrink as trajectories end.
@@ -189,21 +209,52 @@ def rollout(task: BatchedTask, policy: Policy, theta: Array, xi: RolloutNoise) -
     return _collect(task, xi, steps)
 
 
-def _collect(task: BatchedTask, xi: RolloutNoise, steps: list) -> Batch:  # type: ignore[type-arg]
-    """Lay the recorded steps out trajectory by trajectory and reduce per-trajectory results."""
-    n_traj = xi.num_seeds * xi.batch_size
-    traj = np.concatenate([step[0] for step in steps])
-    reward = np.concatenate([step[3] for step in steps])
-    length = np.bincount(traj, minlength=n_traj).astype(np.int64)
+def _compiled_batch(task: BatchedTask, xi: RolloutNoise, played: tuple[Array, ...]) -> Batch:
+    """The :class:`Batch` of the compiled kernel's arrays (already trajectory by trajectory)."""
+    obs, action, reward, t_index, length, episode_return, terminated, totals = played
+    trajectory = np.repeat(np.arange(len(length)), length)
+    return Batch(
+        num_seeds=xi.num_seeds,
+        batch_size=xi.batch_size,
+        obs=obs,
+        action=action,
+        reward=reward,
+        t=t_index,
+        trajectory=trajectory,
+        seed=trajectory // xi.batch_size,
+        length=length,
+        episode_return=episode_return,
+        terminated=terminated,
+        events=_reduce_events(task, totals.T, length),
+    )
+
+
+def _reduce_events(task: BatchedTask, totals: Array, length: IntArray) -> dict[str, Array]:
+    """Each event's per-trajectory totals reduced as the task says ("any", "mean", "sum")."""
     events = {}
-    for name, reduce in task.event_reduce.items():
-        total = np.bincount(traj, np.concatenate([step[5][name] for step in steps]), n_traj)
+    for total, (name, reduce) in zip(totals, task.event_reduce.items(), strict=True):
         if reduce == "any":
             events[name] = (total > 0).astype(np.float64)
         elif reduce == "mean":
             events[name] = total / length
         else:
             events[name] = total
+    return events
+
+
+def _collect(task: BatchedTask, xi: RolloutNoise, steps: list) -> Batch:  # type: ignore[type-arg]
+    """Lay the recorded steps out trajectory by trajectory and reduce per-trajectory results."""
+    n_traj = xi.num_seeds * xi.batch_size
+    traj = np.concatenate([step[0] for step in steps])
+    reward = np.concatenate([step[3] for step in steps])
+    length = np.bincount(traj, minlength=n_traj).astype(np.int64)
+    totals = np.array(
+        [
+            np.bincount(traj, np.concatenate([step[5][name] for step in steps]), n_traj)
+            for name in task.event_reduce
+        ]
+    )
+    events = _reduce_events(task, totals, length)
     terminated = np.bincount(traj, np.concatenate([step[4] for step in steps]), n_traj) > 0
     t_index = np.concatenate([np.full(len(step[0]), k) for k, step in enumerate(steps)])
     order = np.argsort(traj, kind="stable")  # trajectory-major, time order kept within each

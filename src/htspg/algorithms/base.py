@@ -39,6 +39,8 @@ class Sampler:
         gamma: discount factor γ; horizons are ``Geom(1 - γ^½)``.
         demonstrations: the demonstrations an algorithm learns from (LOGO, HT-SPG's
             guidance), as arrays; None when the run has none.
+        backend: how trajectories are played (:func:`htspg.rollout.rollout`): "compiled"
+            where the task has a compiled form, else numpy; or "numpy".
     """
 
     task: BatchedTask
@@ -47,6 +49,7 @@ class Sampler:
     batch_size: int
     gamma: float
     demonstrations: Demonstrations | None = None
+    backend: str = "compiled"
 
     def draw(self, batch_size: int | None = None, horizon: int | None = None) -> RolloutNoise:
         """Fresh randomness ξ for one batch per seed: random horizons, or ``horizon`` steps.
@@ -68,7 +71,7 @@ class Sampler:
 
     def sample(self, theta: Array, xi: RolloutNoise) -> Batch:
         """The trajectories of ``xi`` played under ``theta``."""
-        return rollout(self.task, self.policy, theta, xi)
+        return rollout(self.task, self.policy, theta, xi, self.backend)
 
     def estimate(self, theta: Array, xi: RolloutNoise) -> GradientEstimate:
         """Play ``xi`` under ``theta`` and return the eq. 9 gradient of every seed."""

@@ -29,7 +29,7 @@ from htspg.params import (
     check_nonnegative,
     check_positive,
 )
-from htspg.rollout import Batch, draw_noise, rollout
+from htspg.rollout import Batch, draw_noise
 from htspg.trust_region import TrustRegionStep, trust_region_step
 
 
@@ -86,7 +86,7 @@ def collect(
         xi = draw_noise(
             sampler.task, sampler.policy.family, rngs, sampler.batch_size, horizon=horizon
         )
-        chunk = seed_batches(rollout(sampler.task, sampler.policy, theta[need], xi))
+        chunk = seed_batches(sampler.sample(theta[need], xi))
         for s, more in zip(need, chunk, strict=True):
             data[s] = data[s].concat(more)
         need = [s for s in need if data[s].steps < min_steps]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import re
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -37,6 +38,30 @@ class Transition:
     reward: Array
     terminated: NDArray[np.bool_]
     events: dict[str, Array]
+
+
+_COMPILABLE: list[Callable[..., Any]] = []
+
+
+def compilable(function: Callable[..., Any]) -> Callable[..., Any]:
+    """Mark an elementwise function of a task's dynamics that its ``step_row`` calls.
+
+    In Python it stays the plain numpy function (the reference path); the compiled rollout
+    registers every marked function with numba before it compiles a ``step_row``, so the
+    same code runs compiled on scalars (see :mod:`htspg.compiled`).
+    """
+    _COMPILABLE.append(function)
+    return function
+
+
+def compilable_functions() -> tuple[Callable[..., Any], ...]:
+    """The functions marked :func:`compilable`, in the order they were marked."""
+    return tuple(_COMPILABLE)
+
+
+def observe_state_row(state: Array, obs: Array) -> None:
+    """One copy's observation when it is the state (the default ``observe_row``)."""
+    obs[:] = state
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +120,16 @@ class BatchedTask(ABC):
             SB3 peers join as well; ``"mujoco"``); ``""`` (default): no group.
         renderable: ``htspg render`` can film it (needs a MuJoCo scene; default False).
 
+    Compiled form (optional; see :mod:`htspg.compiled`):
+        step_row: the dynamics of one copy as a plain function the compiled rollout compiles,
+            ``step_row(state, clipped_action, params, next_state, events) -> (reward,
+            terminated)``, filling ``next_state`` and ``events`` (in ``event_reduce``'s
+            order); written with the same elementwise function as :meth:`step`, so the
+            dynamics exist once. None (default): the task has no compiled form and rollouts
+            take the numpy path (Sparse Hopper, whose step is MuJoCo's).
+        observe_row: ``observe_row(state, obs)`` filling one copy's observation (default:
+            the state itself); :meth:`row_params` gives ``step_row``'s ``params``.
+
     Run defaults (before the user's own values):
         defaults: the task's default run values for every algorithm (TrainConfig fields and
             hyperparameters; a value an algorithm does not take is left out for it).
@@ -130,6 +165,8 @@ class BatchedTask(ABC):
     quick_factor: ClassVar[float] = 0.25
     suite: ClassVar[str] = ""
     renderable: ClassVar[bool] = False
+    step_row: ClassVar[Callable[..., tuple[float, bool]] | None] = None
+    observe_row: ClassVar[Callable[[Array, Array], None]] = staticmethod(observe_state_row)
     defaults: ClassVar[dict[str, Any]] = {}
     algorithm_defaults: ClassVar[dict[str, dict[str, Any]]] = {}
     figure: ClassVar[str] = ""
@@ -254,6 +291,10 @@ class BatchedTask(ABC):
     @abstractmethod
     def step(self, state: Array, action: Array) -> Transition:
         """One transition of ``n`` copies; ``action`` is ``[n, act_dim]`` and is clipped here."""
+
+    def row_params(self) -> Array:
+        """The parameter vector :attr:`step_row` reads (default: none)."""
+        return np.empty(0)
 
     def config(self) -> dict[str, Any]:
         """The task's parameters and ``config_extras``, for run folders."""

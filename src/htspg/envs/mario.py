@@ -6,7 +6,37 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, float_field
+from htspg.envs.base import (
+    Array,
+    BatchedTaskEnv,
+    SparseTask1D,
+    Transition,
+    compilable,
+    float_field,
+)
+
+
+@compilable
+def transition(s: Array, a: Array) -> tuple[Array, Array, Array]:
+    """One move of positions ``s`` by clipped actions ``a``: ``(s', reward, terminated)``.
+
+    Elementwise on arrays (the batched step) and on scalars (the compiled row step), so the
+    dynamics are written once.
+    """
+    moved = s + a
+    reward = 1.0 * (moved < 0.0)  # the coin pays when the move would cross 0
+    next_s = np.minimum(np.maximum(moved, 0.0), 1.0)
+    # The reference code ends the episode whenever the agent stands on the coin's cell.
+    return next_s, reward, next_s == 0.0
+
+
+def step_row(
+    state: Array, action: Array, params: Array, next_state: Array, events: Array
+) -> tuple[float, bool]:
+    """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled)."""
+    next_state[0], reward, terminated = transition(state[0], action[0])
+    events[0] = reward
+    return reward, terminated
 
 
 @dataclass(frozen=True)
@@ -41,6 +71,7 @@ class Mario1D(SparseTask1D):
     title = "1D Mario"
     success_label = "success rate (coin collected)"
     defaults = {"sigma": 0.01, "batch_size": 16, "iterations": 300, "lr": 1e-5}
+    step_row = staticmethod(step_row)
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
         """Every episode starts at ``start`` (deterministic, as in the paper)."""
@@ -48,12 +79,8 @@ class Mario1D(SparseTask1D):
 
     def step(self, state: Array, action: Array) -> Transition:
         """Move by the clipped action; the coin pays 1 when the move would cross 0."""
-        moved = state + self.clip_action(action)
-        reward = (moved[:, 0] < 0.0).astype(np.float64)
-        next_state = np.minimum(np.maximum(moved, 0.0), 1.0)
-        # The reference code ends the episode whenever the agent stands on the coin's cell.
-        terminated = next_state[:, 0] == 0.0
-        return Transition(next_state, reward, terminated, {"coin": reward})
+        next_s, reward, terminated = transition(state[:, 0], self.clip_action(action)[:, 0])
+        return Transition(next_s[:, None], reward, terminated, {"coin": reward})
 
 
 class Mario1DEnv(BatchedTaskEnv):

@@ -7,16 +7,55 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, float_field
+from htspg.envs.base import (
+    Array,
+    BatchedTaskEnv,
+    SparseTask1D,
+    Transition,
+    compilable,
+    float_field,
+)
 
 NEAR_GOAL_HEIGHT = 5.481
 FAR_GOAL_HEIGHT = 124.0
 GOAL_TOLERANCE = 0.001
 
 
+@compilable
 def height(s: Array) -> Array:
     """The hill profile f(s) = -s³ + 4s² - 4."""
-    return -(s**3) + 4.0 * s**2 - 4.0
+    # s·s·s, not s**3: numpy's vectorized power and a compiled scalar power round the cube
+    # differently in the last bit; products round the same everywhere.
+    return -(s * s * s) + 4.0 * (s * s) - 4.0
+
+
+@compilable
+def transition(s: Array, a: Array, action_cost: float) -> tuple[Array, Array, Array, Array, Array]:
+    """One move of positions ``s`` at clipped velocities ``a``:
+    ``(s', reward, terminated, far, near)``.
+
+    Elementwise on arrays (the batched step) and on scalars (the compiled row step), so the
+    dynamics are written once. Goals are tested on the height of the next state.
+    """
+    next_s = np.minimum(np.maximum(s + 0.1 * a, -4.0), 3.709)
+    f = height(next_s)
+    near = np.abs(f - NEAR_GOAL_HEIGHT) < GOAL_TOLERANCE
+    far = (np.abs(f - FAR_GOAL_HEIGHT) < GOAL_TOLERANCE) & (
+        np.abs(f - NEAR_GOAL_HEIGHT) >= GOAL_TOLERANCE
+    )
+    reward = 10.0 * near + 500.0 * far - action_cost * (a * a)
+    return next_s, reward, near | far, 1.0 * far, 1.0 * near
+
+
+def step_row(
+    state: Array, action: Array, params: Array, next_state: Array, events: Array
+) -> tuple[float, bool]:
+    """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled);
+    ``params`` holds the action cost."""
+    next_state[0], reward, terminated, events[0], events[1] = transition(
+        state[0], action[0], params[0]
+    )
+    return reward, terminated
 
 
 @dataclass(frozen=True)
@@ -67,6 +106,7 @@ class PathologicalMountainCar(SparseTask1D):
     title = "Pathological Mountain Car"
     success_label = "success rate (far goal, 500)"
     defaults = {"sigma": 0.5, "batch_size": 8, "iterations": 300, "lr": 2e-5}
+    step_row = staticmethod(step_row)
 
     @property
     def action_low(self) -> tuple[float, ...]:  # type: ignore[override]
@@ -84,14 +124,14 @@ class PathologicalMountainCar(SparseTask1D):
 
     def step(self, state: Array, action: Array) -> Transition:
         """Move at the clipped velocity; pay the goal reached, minus the energy cost."""
-        a = self.clip_action(action)
-        next_state = np.clip(state + 0.1 * a, -4.0, 3.709)
-        f = height(next_state[:, 0])
-        near = np.abs(f - NEAR_GOAL_HEIGHT) < GOAL_TOLERANCE
-        far = ~near & (np.abs(f - FAR_GOAL_HEIGHT) < GOAL_TOLERANCE)
-        reward = 10.0 * near + 500.0 * far - self.params.action_cost * a[:, 0] ** 2
-        events = {"far_goal": far.astype(np.float64), "near_goal": near.astype(np.float64)}
-        return Transition(next_state, reward, near | far, events)
+        a = self.clip_action(action)[:, 0]
+        next_s, reward, terminated, far, near = transition(state[:, 0], a, self.params.action_cost)
+        events = {"far_goal": far, "near_goal": near}
+        return Transition(next_s[:, None], reward, terminated, events)
+
+    def row_params(self) -> Array:
+        """The parameters :func:`step_row` reads: the action cost."""
+        return np.array([self.params.action_cost])
 
 
 class PathologicalMountainCarEnv(BatchedTaskEnv):

@@ -7,7 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, float_field
+from htspg.envs.base import (
+    Array,
+    BatchedTaskEnv,
+    SparseTask1D,
+    Transition,
+    compilable,
+    float_field,
+)
 
 MAX_SPEED = 8.0
 MAX_TORQUE = 2.0
@@ -16,9 +23,44 @@ MASS = 1.0
 LENGTH = 1.0
 
 
+@compilable
 def angle_normalize(theta: Array) -> Array:
     """Map angles to [-π, π), as Pendulum-v1 does."""
     return ((theta + np.pi) % (2 * np.pi)) - np.pi
+
+
+@compilable
+def transition(
+    th: Array, thdot: Array, u: Array, g: float, angle_limit: float, max_speed_reward: float
+) -> tuple[Array, Array, Array]:
+    """Pendulum-v1's semi-implicit Euler step of angles ``th``, speeds ``thdot`` under clipped
+    torques ``u``: ``(θ', θ̇', reward)``; ``angle_limit`` in radians.
+
+    Elementwise on arrays (the batched step) and on scalars (the compiled row step), so the
+    dynamics are written once. The reward looks at the state before the step, where
+    Pendulum-v1 takes its cost.
+    """
+    upright = (np.abs(angle_normalize(th)) <= angle_limit) & (np.abs(thdot) <= max_speed_reward)
+    new_thdot = thdot + (3 * g / (2 * LENGTH) * np.sin(th) + 3.0 / (MASS * LENGTH**2) * u) * DT
+    new_thdot = np.minimum(np.maximum(new_thdot, -MAX_SPEED), MAX_SPEED)
+    return th + new_thdot * DT, new_thdot, 1.0 * upright
+
+
+def step_row(
+    state: Array, action: Array, params: Array, next_state: Array, events: Array
+) -> tuple[float, bool]:
+    """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled);
+    ``params`` holds g, the angle limit in radians and the speed limit (∞: none)."""
+    next_state[0], next_state[1], reward = transition(
+        state[0], state[1], action[0], params[0], params[1], params[2]
+    )
+    events[0] = reward
+    return reward, False
+
+
+def observe_row(state: Array, obs: Array) -> None:
+    """[cos θ, sin θ, θ̇] of one copy, in the compiled rollout's row form."""
+    obs[0], obs[1], obs[2] = np.cos(state[0]), np.sin(state[0]), state[1]
 
 
 @dataclass(frozen=True)
@@ -65,6 +107,8 @@ class SparsePendulum(SparseTask1D):
     title = "Sparse Pendulum"
     success_label = "fraction of steps upright (±2°)"
     defaults = {"sigma": 0.5, "batch_size": 16, "iterations": 200, "lr": 1e-3, "location": "mlp"}
+    step_row = staticmethod(step_row)
+    observe_row = staticmethod(observe_row)
 
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
         """θ ~ U(-π, π), θ̇ ~ U(-1, 1): the same draw as Pendulum-v1's reset."""
@@ -78,22 +122,22 @@ class SparsePendulum(SparseTask1D):
 
     def step(self, state: Array, action: Array) -> Transition:
         """Pendulum-v1's semi-implicit Euler step; the reward looks at the angle before it."""
-        p = self.params
-        th, thdot = state[:, 0], state[:, 1]
+        g, angle_limit, max_speed = self.row_params()
         u = self.clip_action(action)[:, 0]
-        upright = np.abs(angle_normalize(th)) <= np.deg2rad(p.angle_limit_deg)
-        if p.max_speed_reward is not None:
-            upright &= np.abs(thdot) <= p.max_speed_reward
-        new_thdot = (
-            thdot + (3 * p.g / (2 * LENGTH) * np.sin(th) + 3.0 / (MASS * LENGTH**2) * u) * DT
+        new_th, new_thdot, reward = transition(
+            state[:, 0], state[:, 1], u, g, angle_limit, max_speed
         )
-        new_thdot = np.clip(new_thdot, -MAX_SPEED, MAX_SPEED)
-        new_th = th + new_thdot * DT
-        reward = upright.astype(np.float64)
         terminated = np.zeros(len(state), dtype=bool)
         return Transition(
             np.stack([new_th, new_thdot], axis=1), reward, terminated, {"upright": reward}
         )
+
+    def row_params(self) -> Array:
+        """The parameters :func:`transition` reads: g, the angle limit in radians and the
+        speed limit of a paying step (∞ when there is none)."""
+        p = self.params
+        max_speed = np.inf if p.max_speed_reward is None else p.max_speed_reward
+        return np.array([p.g, np.deg2rad(p.angle_limit_deg), max_speed])
 
 
 class SparsePendulumEnv(BatchedTaskEnv):

@@ -239,6 +239,13 @@ SHARED_KEYS = (
 )
 
 
+def with_backend(fig: Figure, backend: str) -> Figure:
+    """``fig`` with every entry's trajectories played by the rollout ``backend`` (a run-level
+    value: the numbers of the compiled and the numpy path may differ in the last bits)."""
+    entries = tuple(replace(e, overrides={**e.overrides, "backend": backend}) for e in fig.entries)
+    return replace(fig, entries=entries)
+
+
 def with_peers(fig: Figure) -> Figure:
     """``fig`` with SB3 PPO and SAC added to each of its panels of a sparse 1-D task.
 

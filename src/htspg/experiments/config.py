@@ -36,6 +36,7 @@ from htspg.params import (
     params_of,
 )
 from htspg.policies import Policy, make_location
+from htspg.rollout import BACKENDS
 
 #: the fields that hold the nested parameters rather than a run-level value
 NESTED = ("algo_params", "family_params")
@@ -94,6 +95,9 @@ class TrainConfig:
     demonstrated actions, full-batch Adam)"""
     bc_steps: int = 300
     """Adam steps of the behaviour-cloning warm start"""
+    backend: str = "compiled"
+    """how the 1-D tasks' trajectories are played: compiled (numba; where a task has no
+    compiled form or numba is missing, numpy) or numpy (the reference loop)"""
     tag: str = ""
     """a name for a variant, appended to the run folder (<algo>-<policy>-<tag>)"""
     algo_params: dict[str, Any] = field(default_factory=dict)
@@ -106,6 +110,7 @@ class TrainConfig:
         check_choice("algorithm", self.algo, learner_names())
         check_choice("policy family", self.policy, family_names())
         check_choice("location", self.location, ["linear", "mlp"])
+        check_choice("backend", self.backend, list(BACKENDS))
         _check_seeds(self.seeds)
         for name in ("iterations", "batch_size", "eval_every", "eval_episodes"):
             check_integer(name, getattr(self, name), 1)

@@ -37,10 +37,12 @@ def evaluate(
     theta: Array,
     rngs: list[np.random.Generator],
     episodes: int,
+    backend: str = "compiled",
 ) -> Evaluation:
-    """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed (stochastic)."""
+    """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed (stochastic),
+    played by the rollout ``backend``."""
     xi = draw_noise(task, policy.family, rngs, episodes, horizon=task.max_episode_steps)
-    batch = rollout(task, policy, theta, xi)
+    batch = rollout(task, policy, theta, xi, backend)
     events = {name: batch.per_seed(v) for name, v in batch.events.items()}
     return Evaluation(
         success_rate=events[task.success_event],

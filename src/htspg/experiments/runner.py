@@ -357,6 +357,7 @@ class GroupRun:
             config.batch_size,
             config.gamma,
             comp.demonstrations,
+            config.backend,
         )
         self.wall0 = {r.seed: r.wall_s for r in group}
         self.t0 = self.last_save = time.perf_counter()
@@ -408,7 +409,9 @@ class GroupRun:
         """Iteration 0's row: the initial policy's evaluation."""
         task, theta = self.comp.task, self.state["theta"]
         rngs = [r.rngs["eval"] for r in self.members]
-        ev = evaluate(task, self.comp.policy, theta, rngs, self.config.eval_episodes)
+        ev = evaluate(
+            task, self.comp.policy, theta, rngs, self.config.eval_episodes, self.config.backend
+        )
         for i, run in enumerate(self.members):
             run.rows = [
                 {
@@ -441,6 +444,7 @@ class GroupRun:
             self.state["theta"][evaluated],
             [members[i].rngs["eval"] for i in evaluated],
             config.eval_episodes,
+            config.backend,
         )
         for j, i in enumerate(evaluated):
             members[i].rows[-1].update(eval_columns(self.comp.task, ev, j))
@@ -491,7 +495,9 @@ def finalize(
     # Copies: the checkpoint keeps the final stream unused, so a run extended to a larger
     # budget evaluates its final policy on the same episodes an uninterrupted run would.
     final_rngs = [copy.deepcopy(r.rngs["final"]) for r in runs]
-    final = evaluate(task, comp.policy, theta, final_rngs, config.final_eval_episodes)
+    final = evaluate(
+        task, comp.policy, theta, final_rngs, config.final_eval_episodes, config.backend
+    )
     for i, run in enumerate(runs):
         run.summary = final_summary(
             task,
