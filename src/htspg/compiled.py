@@ -22,6 +22,7 @@ task without ``step_row`` (Sparse Hopper), rollouts take the numpy path.
 from __future__ import annotations
 
 import importlib.util
+import math
 from collections.abc import Callable
 from functools import cache
 from typing import Any
@@ -72,22 +73,21 @@ def play(task: BatchedTask, policy: Policy, theta: Array, xi: Any) -> tuple[Arra
     """
     kind, loc_params, sizes = _location_args(policy, theta)
     scale = np.ascontiguousarray(policy.numpy_scale(theta), dtype=np.float64)
-    kernel = _kernel(task.step_row, task.observe_row)
-    return kernel(
+    env = (
         np.ascontiguousarray(task.row_params(), dtype=np.float64),
         np.asarray(task.action_low, dtype=np.float64),
         np.asarray(task.action_high, dtype=np.float64),
+    )
+    noise = (
         np.ascontiguousarray(xi.initial_state, dtype=np.float64),
         xi.horizon,
         xi.offset,
         np.ascontiguousarray(xi.noise, dtype=np.float64),
         xi.batch_size,
-        kind,
-        loc_params,
-        sizes,
-        scale,
-        len(task.event_reduce),
-        task.obs_dim,
+    )
+    kernel = _kernel(task.step_row, task.observe_row)
+    return kernel(
+        env, noise, (kind, loc_params, sizes, scale), len(task.event_reduce), task.obs_dim
     )
 
 
@@ -102,33 +102,66 @@ def _kernel(step_row: Callable[..., Any], observe_row: Callable[..., Any]) -> An
         if function not in _REGISTERED:
             register_jitable(function)
             _REGISTERED.add(function)
-    jit = numba.njit
-    location = jit(_make_location(jit(_layer)))
-    return _make_kernel(jit(step_row), jit(observe_row), location, jit)
+    # error_model="numpy": no zero-division checks, whose branches keep loops from vectorizing
+    jit = numba.njit(error_model="numpy")
+    fast_tanh = numba.njit(inline="always", error_model="numpy")(tanh)
+    location = jit(_make_location(jit(_make_layer(fast_tanh))))
+    play_trajectory = jit(_make_trajectory(jit(step_row), jit(observe_row), location))
+    return jit(_make_kernel(play_trajectory))
 
 
 #: the compilable functions already registered with numba (registering twice would clash)
 _REGISTERED: set[Callable[..., Any]] = set()
 
 
-def _layer(theta, offset, fan_in, fan_out, src, dst, hidden):  # type: ignore[no-untyped-def]
-    """One layer ``dst = src @ W + b`` (tanh'd if ``hidden``) with ``W[i, o]`` at
-    ``theta[offset + i·fan_out + o]`` and ``b`` after it; returns the next layer's offset."""
-    weights = theta[offset : offset + fan_in * fan_out]
-    bias = theta[offset + fan_in * fan_out : offset + fan_in * fan_out + fan_out]
-    for o in range(fan_out):
-        dst[o] = 0.0
-    for i in range(fan_in):  # row by row of W: contiguous, so the inner loop vectorizes
-        x = src[i]
-        row = weights[i * fan_out : (i + 1) * fan_out]
+def _make_layer(tanh: Any) -> Any:
+    """One dense layer around a compiled :func:`tanh`."""
+
+    def layer(theta, offset, fan_in, fan_out, src, dst, hidden):  # type: ignore[no-untyped-def]
+        """``dst = src @ W + b`` (tanh'd if ``hidden``) with ``W[i, o]`` at
+        ``theta[offset + i·fan_out + o]`` and ``b`` after it; returns the next offset."""
+        weights = theta[offset : offset + fan_in * fan_out]
+        bias = theta[offset + fan_in * fan_out : offset + fan_in * fan_out + fan_out]
         for o in range(fan_out):
-            dst[o] += x * row[o]
-    for o in range(fan_out):
-        dst[o] += bias[o]
-    if hidden:
+            dst[o] = 0.0
+        for i in range(fan_in):  # row by row of W: contiguous, so the inner loop vectorizes
+            x = src[i]
+            row = weights[i * fan_out : (i + 1) * fan_out]
+            for o in range(fan_out):
+                dst[o] += x * row[o]
         for o in range(fan_out):
-            dst[o] = np.tanh(dst[o])
-    return offset + fan_in * fan_out + fan_out
+            dst[o] += bias[o]
+        if hidden:
+            for o in range(fan_out):
+                dst[o] = tanh(dst[o])
+        return offset + fan_in * fan_out + fan_out
+
+    return layer
+
+
+# tanh by expm1: Cody–Waite reduction of y = −2|x| to r = y − n ln 2 (ln 2 split in two so
+# that n·C1 is exact), expm1(r) by its Taylor series to r¹³/13! (|r| ≤ ln2/2: truncation
+# < 1e-17), expm1(y) = 2ⁿ expm1(r) + (2ⁿ − 1), tanh|x| = −expm1(y) / (2 + expm1(y)).
+# No branch or library call, so a layer's loop vectorizes: 2.4 ns per value instead of libm's
+# 6.9. Within 3 ulp of numpy's tanh (as is libm's; tests/test_compiled.py).
+_LN2_HI, _LN2_LO, _LOG2_E = 0.693145751953125, 1.42860682030941723212e-6, 1.4426950408889634
+_C = [1.0 / math.factorial(k) for k in range(14)]
+_C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:]
+
+
+def tanh(x: float) -> float:
+    """tanh(x) to within 3 ulp, in arithmetic a compiled loop vectorizes (see above)."""
+    ax = math.fabs(x)
+    ax = ax if ax < 20.0 else 20.0  # tanh(20) is 1 in double precision
+    y = -2.0 * ax
+    n = math.floor(y * _LOG2_E + 0.5)
+    r = (y - n * _LN2_HI) - n * _LN2_LO
+    poly = _C10 + r * (_C11 + r * (_C12 + r * _C13))
+    poly = _C6 + r * (_C7 + r * (_C8 + r * (_C9 + r * poly)))
+    q = r * (1.0 + r * (_C2 + r * (_C3 + r * (_C4 + r * (_C5 + r * poly)))))
+    scale = 1.0 / float(np.int64(1) << np.int64(-n))  # 2ⁿ, n in [-58, 0]
+    em1 = scale * q + (scale - 1.0)
+    return math.copysign(-em1 / (2.0 + em1), x)
 
 
 def _make_location(layer: Any) -> Any:
@@ -163,68 +196,74 @@ def _make_location(layer: Any) -> Any:
     return location
 
 
-def _make_kernel(step_row: Any, observe_row: Any, location: Any, jit: Any) -> Any:
-    """Build the horizon loop around compiled row functions (closed over: numba treats them
-    as constants and inlines the calls)."""
+def _make_trajectory(step_row: Any, observe_row: Any, location: Any) -> Any:
+    """One trajectory's horizon loop around compiled row functions (closed over: numba
+    treats them as constants and inlines the calls)."""
 
-    def kernel(  # type: ignore[no-untyped-def]
-        params,
-        low,
-        high,
-        initial_state,
-        horizon,
-        offset,
-        noise,
-        batch_size,
-        kind,
-        theta,
-        sizes,
-        scale,
-        n_events,
-        obs_dim,
-    ):
+    def trajectory(j, k, env, xi, policy, out, work):  # type: ignore[no-untyped-def]
+        """Play trajectory ``j`` into the output rows from ``k`` on; the next free row."""
+        params, low, high = env
+        initial_state, horizon, offset, noise, batch_size = xi
+        kind, theta, sizes, scale = policy
+        obs, action, reward, t_index, length, episode_return, terminated, totals = out
+        state, next_state, events, clipped, mu, buf_a, buf_b = work
+        seed = j // batch_size
+        state[:] = initial_state[j]
+        for t in range(horizon[j] + 1):
+            observe_row(state, obs[k])
+            location(kind, theta[seed], sizes, obs[k], mu, buf_a, buf_b)
+            for i in range(len(mu)):
+                a = mu[i] + scale[seed, i] * noise[offset[j] + t, i]
+                action[k, i] = a
+                clipped[i] = min(max(a, low[i]), high[i])  # clipped at the environment only
+            r, done = step_row(state, clipped, params, next_state, events)
+            reward[k], t_index[k] = r, t
+            episode_return[j] += r
+            totals[j] += events
+            length[j] += 1
+            k += 1
+            if done:
+                terminated[j] = True
+                break
+            state[:] = next_state
+        return k
+
+    return trajectory
+
+
+def _make_kernel(play_trajectory: Any) -> Any:
+    """The whole batch's loop around a compiled :func:`_make_trajectory` loop."""
+
+    def kernel(env, xi, policy, n_events, obs_dim):  # type: ignore[no-untyped-def]
+        """Every trajectory of ``xi``, one after another; the arrays of :func:`play`."""
+        initial_state, noise = xi[0], xi[3]
+        sizes = policy[2]
         n_traj, state_dim = initial_state.shape
-        act_dim = sizes[len(sizes) - 1]
-        widest = 1
-        for k in range(len(sizes)):
-            widest = max(widest, sizes[k])
+        act_dim, widest = sizes[len(sizes) - 1], sizes.max()
         capacity = noise.shape[0]  # Σ (T + 1): every trajectory runs to its horizon at most
-        obs = np.empty((capacity, obs_dim))
-        action = np.empty((capacity, act_dim))
-        reward = np.empty(capacity)
-        t_index = np.empty(capacity, dtype=np.int64)
-        length = np.zeros(n_traj, dtype=np.int64)
-        episode_return = np.zeros(n_traj)
-        terminated = np.zeros(n_traj, dtype=np.bool_)
-        totals = np.zeros((n_traj, n_events))
-        state, next_state = np.empty(state_dim), np.empty(state_dim)
-        events, clipped = np.empty(n_events), np.empty(act_dim)
-        mu, buf_a, buf_b = np.empty(act_dim), np.empty(widest), np.empty(widest)
+        out = (
+            np.empty((capacity, obs_dim)),
+            np.empty((capacity, act_dim)),
+            np.empty(capacity),
+            np.empty(capacity, dtype=np.int64),
+            np.zeros(n_traj, dtype=np.int64),
+            np.zeros(n_traj),
+            np.zeros(n_traj, dtype=np.bool_),
+            np.zeros((n_traj, n_events)),
+        )
+        work = (
+            np.empty(state_dim),
+            np.empty(state_dim),
+            np.empty(n_events),
+            np.empty(act_dim),
+            np.empty(act_dim),
+            np.empty(widest),
+            np.empty(widest),
+        )
         k = 0
         for j in range(n_traj):
-            seed = j // batch_size
-            for i in range(state_dim):
-                state[i] = initial_state[j, i]
-            for t in range(horizon[j] + 1):
-                observe_row(state, obs[k])
-                location(kind, theta[seed], sizes, obs[k], mu, buf_a, buf_b)
-                for i in range(act_dim):
-                    a = mu[i] + scale[seed, i] * noise[offset[j] + t, i]
-                    action[k, i] = a
-                    clipped[i] = min(max(a, low[i]), high[i])
-                r, done = step_row(state, clipped, params, next_state, events)
-                reward[k] = r
-                t_index[k] = t
-                episode_return[j] += r
-                for e in range(n_events):
-                    totals[j, e] += events[e]
-                k += 1
-                length[j] += 1
-                if done:
-                    terminated[j] = True
-                    break
-                for i in range(state_dim):
-                    state[i] = next_state[i]
+            k = play_trajectory(j, k, env, xi, policy, out, work)
+        obs, action, reward, t_index, length, episode_return, terminated, totals = out
         return (
             obs[:k],
             action[:k],
@@ -236,4 +275,4 @@ def _make_kernel(step_row: Any, observe_row: Any, location: Any, jit: Any) -> An
             totals,
         )
 
-    return jit(kernel)
+    return kernel

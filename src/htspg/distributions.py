@@ -146,6 +146,10 @@ class Family:
         params: the family's shape parameters (ν, β), for run folders.
         heavy_tailed: whether its tails are heavier than any exponential.
         closed_form_entropy: whether ``distribution(...).entropy()`` is available.
+        dlogf: ``z -> (log f)'(z)``, the derivative of the standard form's log-density, in
+            numpy; with it the score of a linear-location policy needs no autograd pass
+            (:mod:`htspg.estimators`), and tests check it against ``distribution``'s. None:
+            scores come from autograd only.
     """
 
     name: str
@@ -156,6 +160,7 @@ class Family:
     params: dict[str, float] = field(default_factory=dict)
     heavy_tailed: bool = False
     closed_form_entropy: bool = True
+    dlogf: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
 
     def scipy(self, loc: float = 0.0, scale: float = 1.0) -> Any:
         """The frozen ``scipy.stats`` reference distribution."""
@@ -207,19 +212,36 @@ def make_family(name: str, **params: float) -> Family:
 
 @register_family("gaussian")
 def _gaussian() -> Family:
-    return Family("gaussian", Normal, lambda rng, shape: rng.standard_normal(shape), "norm")
+    return Family(
+        "gaussian",
+        Normal,
+        lambda rng, shape: rng.standard_normal(shape),
+        "norm",
+        dlogf=lambda z: -z,
+    )
 
 
 @register_family("cauchy")
 def _cauchy() -> Family:
     return Family(
-        "cauchy", Cauchy, lambda rng, shape: rng.standard_cauchy(shape), "cauchy", heavy_tailed=True
+        "cauchy",
+        Cauchy,
+        lambda rng, shape: rng.standard_cauchy(shape),
+        "cauchy",
+        heavy_tailed=True,
+        dlogf=lambda z: -2.0 * z / (1.0 + z * z),
     )
 
 
 @register_family("laplace")
 def _laplace() -> Family:
-    return Family("laplace", Laplace, lambda rng, shape: rng.laplace(0.0, 1.0, shape), "laplace")
+    return Family(
+        "laplace",
+        Laplace,
+        lambda rng, shape: rng.laplace(0.0, 1.0, shape),
+        "laplace",
+        dlogf=lambda z: -np.sign(z),
+    )
 
 
 @register_family("student-t")
@@ -239,13 +261,18 @@ def _student_t(nu: float = 2.0) -> Family:
         (nu,),
         {"nu": nu},
         heavy_tailed=True,
+        dlogf=lambda z: -(nu + 1.0) * z / (nu + z * z),
     )
 
 
 @register_family("logistic")
 def _logistic() -> Family:
     return Family(
-        "logistic", Logistic, lambda rng, shape: rng.logistic(0.0, 1.0, shape), "logistic"
+        "logistic",
+        Logistic,
+        lambda rng, shape: rng.logistic(0.0, 1.0, shape),
+        "logistic",
+        dlogf=lambda z: -np.tanh(0.5 * z),
     )
 
 
@@ -272,9 +299,16 @@ def _gen_gaussian(shape: float = 1.5) -> Family:
         "gennorm",
         (beta,),
         {"shape": beta},
+        dlogf=lambda z: -beta * np.abs(z) ** (beta - 1.0) * np.sign(z),
     )
 
 
 @register_family("gumbel")
 def _gumbel() -> Family:
-    return Family("gumbel", Gumbel, lambda rng, shape: rng.gumbel(0.0, 1.0, shape), "gumbel_r")
+    return Family(
+        "gumbel",
+        Gumbel,
+        lambda rng, shape: rng.gumbel(0.0, 1.0, shape),
+        "gumbel_r",
+        dlogf=lambda z: np.exp(-z) - 1.0,
+    )

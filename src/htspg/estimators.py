@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from htspg.policies import Policy
+from htspg.policies import LinearLocation, Policy
 from htspg.rollout import Batch
 
 Array = NDArray[np.float64]
@@ -36,20 +36,54 @@ class GradientEstimate:
 def score_weighted_sum(policy: Policy, theta: Array, batch: Batch, weight: Array) -> Array:
     """``(1/B) Σ_steps weight · ∇log π_θ(a|s)`` for each seed, as ``[S, d]``.
 
-    One autograd pass per seed over its contiguous steps: a seed's gradient is then computed
-    from exactly the same numbers, in the same order, alone or batched with other seeds.
+    One autograd pass per seed over its steps: a seed's gradient is then computed from
+    exactly the same numbers, in the same order, alone or batched with other seeds. Steps of
+    weight 0 add nothing and are left out of the pass: with a sparse reward (every step before
+    a trajectory's first reward, and whole trajectories that earn none) that is most of them.
     """
+    if isinstance(policy.location, LinearLocation) and policy.family.dlogf is not None:
+        return _linear_score_weighted_sum(policy, theta, batch, weight)
     grad = np.zeros_like(theta)
-    obs, action, weight_t = (torch.from_numpy(x) for x in (batch.obs, batch.action, weight))
+    obs, action = torch.from_numpy(batch.obs), torch.from_numpy(batch.action)
     for s, steps in enumerate(batch.seed_slices()):
-        if steps.stop == steps.start:
+        rows = steps.start + np.flatnonzero(weight[steps])
+        if not rows.size:
             continue
+        index = torch.from_numpy(rows)
         theta_s = torch.from_numpy(np.ascontiguousarray(theta[s : s + 1])).requires_grad_(True)
-        rows = np.zeros(steps.stop - steps.start, dtype=np.int64)
-        log_prob = policy.log_prob(theta_s, obs[steps], action[steps], rows)
-        surrogate = torch.dot(log_prob, weight_t[steps]) / batch.batch_size
+        seed_rows = np.zeros(len(rows), dtype=np.int64)
+        log_prob = policy.log_prob(theta_s, obs[index], action[index], seed_rows)
+        surrogate = torch.dot(log_prob, torch.from_numpy(weight[rows])) / batch.batch_size
         (g,) = torch.autograd.grad(surrogate, theta_s)
         grad[s] = g[0].numpy()
+    return grad
+
+
+def _linear_score_weighted_sum(
+    policy: Policy, theta: Array, batch: Batch, weight: Array
+) -> Array:
+    """:func:`score_weighted_sum` for a linear location μ = Wᵀ[s, 1] in closed form.
+
+    With z = (a − μ)/σ and the family's (log f)'(z): ∂log π/∂μ = −(log f)'(z)/σ, so
+    ∂log π/∂W = ∂log π/∂μ ⊗ [s, 1]; ∂log π/∂log σ = −z (log f)'(z) − 1. The same numbers per
+    seed alone or in a batch (numpy, seed by seed), and no autograd pass.
+    """
+    grad = np.zeros_like(theta)
+    location = policy.location
+    n_loc, obs_dim = location.num_params, location.obs_dim
+    scales = policy.numpy_scale(theta)
+    for s, steps in enumerate(batch.seed_slices()):
+        rows = steps.start + np.flatnonzero(weight[steps])
+        if not rows.size:
+            continue
+        features = np.concatenate([batch.obs[rows], np.ones((len(rows), 1))], axis=1)
+        w = theta[s, :n_loc].reshape(location.act_dim, obs_dim + 1)
+        z = (batch.action[rows] - features @ w.T) / scales[s]
+        dlogf = policy.family.dlogf(z)  # type: ignore[misc]
+        weighted = weight[rows, None] * dlogf
+        grad[s, :n_loc] = (-(weighted / scales[s]).T @ features).ravel() / batch.batch_size
+        if policy.learn_scale:
+            grad[s, n_loc:] = (-weighted * z - weight[rows, None]).sum(0) / batch.batch_size
     return grad
 
 

@@ -61,6 +61,7 @@ class _State:
     def __init__(self) -> None:
         self.signum: int | None = None
         self.abortable = False
+        self.aborted = False  # the handler raised _Abort in the current abortable region
         self.forward: list[Callable[[], None]] = []
         self.installed = False
 
@@ -85,7 +86,7 @@ def _handle(signum: int, frame: FrameType | None) -> None:
         for forward in list(_state.forward):
             forward()
     if _state.abortable:
-        _state.abortable = False
+        _state.abortable, _state.aborted = False, True
         raise _Abort
 
 
@@ -134,13 +135,17 @@ def abortable() -> Iterator[None]:
     if not _state.installed:
         yield
         return
-    _state.abortable = True
+    _state.abortable, _state.aborted = True, False
     try:
         yield
-    except _Abort:
-        raise Aborted from None
+    except BaseException:
+        # The abort may surface as another exception: raised inside a library's callback it
+        # is wrapped (numba's compiled rollout turns it into a SystemError).
+        if _state.aborted:
+            raise Aborted from None
+        raise
     finally:
-        _state.abortable = False
+        _state.abortable = _state.aborted = False
 
 
 class Aborted(Exception):
