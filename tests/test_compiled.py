@@ -32,7 +32,7 @@ def _policy(task: BatchedTask, family: str, location: str, learn_scale: bool = F
 def _theta(policy: Policy, seeds: int) -> np.ndarray:
     """Parameters away from the initial ones, so that every term of the location matters."""
     rngs = [np.random.default_rng(1000 + s) for s in range(seeds)]
-    return np.stack([policy.initial_params(r) + r.normal(0.0, 0.3, policy.num_params) for r in rngs])
+    return np.stack([policy.initial_params(r) + r.normal(0, 0.3, policy.num_params) for r in rngs])
 
 
 def _pair(task: BatchedTask, policy: Policy, theta: np.ndarray, **horizon) -> tuple[Batch, Batch]:
@@ -130,11 +130,11 @@ def test_the_row_step_is_the_array_step() -> None:
         tr = task.step(state, action)
         for i in range(5):
             next_state = np.empty(task.state_dim)
-            events = np.empty(len(task.event_reduce))
-            reward, done = task.step_row(state[i], action[i], task.row_params(), next_state, events)
+            outcome = np.empty(2 + len(task.event_reduce))
+            task.step_row(state[i], action[i], task.row_params(), next_state, outcome)
             np.testing.assert_array_equal(next_state, tr.next_state[i])
-            assert (reward, bool(done)) == (tr.reward[i], bool(tr.terminated[i]))
-            np.testing.assert_array_equal(events, [tr.events[e][i] for e in task.event_reduce])
+            events = [tr.events[e][i] for e in task.event_reduce]
+            np.testing.assert_array_equal(outcome, [tr.reward[i], tr.terminated[i], *events])
 
 
 def test_falls_back_to_numpy_without_numba_or_a_compiled_form(monkeypatch) -> None:

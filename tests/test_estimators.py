@@ -8,6 +8,7 @@ differences of J itself.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any, ClassVar
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from htspg.distributions import Family, make_family
+from htspg.distributions import Family, family_names, make_family
 from htspg.envs.base import Array, BatchedTask, Transition
 from htspg.estimators import GradientEstimate, random_horizon_gradient, score_weighted_sum
 from htspg.policies import LinearLocation, Policy
@@ -322,3 +323,33 @@ def _one_step(batch: Batch, i: int) -> Batch:
         terminated=np.zeros(batch.num_seeds, dtype=bool),
         events={},
     )
+
+
+@pytest.mark.parametrize("learn_scale", [False, True])
+@pytest.mark.parametrize("family_name", family_names())
+def test_closed_form_linear_score_equals_autograd(family_name: str, learn_scale: bool) -> None:
+    """The closed-form score of a linear location (the family's (log f)') is the autograd
+    pass's, for every family, a 3-D observation, 2-D actions, a learned scale and steps of
+    weight 0 left out."""
+    family = make_family(family_name)
+    location = LinearLocation(3, 2)
+    policy = Policy(family, location, 0.4, learn_scale=learn_scale)
+    autograd = Policy(dataclasses.replace(family, dlogf=None), location, 0.4, learn_scale)
+    rng = np.random.default_rng(7)
+    length = np.repeat([10, 14, 16], 5)  # 3 seeds × 5 trajectories
+    trajectory = np.repeat(np.arange(15), length)
+    n, seed = len(trajectory), trajectory // 5
+    theta = rng.normal(0, 0.5, (3, policy.num_params))
+    obs = rng.normal(size=(n, 3))
+    w = theta[seed, : location.num_params].reshape(n, 2, 4)
+    mu = np.einsum("nad,nd->na", w[..., :3], obs) + w[..., 3]
+    action = mu + policy.numpy_scale(theta)[seed] * family.standard_noise(rng, (n, 2))
+    batch = Batch(
+        num_seeds=3, batch_size=5, obs=obs, action=action, reward=np.zeros(n),
+        t=np.zeros(n, dtype=np.int64), trajectory=trajectory, seed=seed, length=length,
+        episode_return=np.zeros(15), terminated=np.zeros(15, dtype=bool), events={},
+    )  # fmt: skip
+    weight = rng.normal(size=n) * (rng.random(n) < 0.7)
+    fast = score_weighted_sum(policy, theta, batch, weight)
+    slow = score_weighted_sum(autograd, theta, batch, weight)
+    np.testing.assert_allclose(fast, slow, rtol=1e-11, atol=1e-13 * np.abs(slow).max())

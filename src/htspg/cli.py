@@ -175,15 +175,15 @@ def _add_reproduce(sub: Any) -> None:
     )
     r.add_argument(
         "figure",
-        help="headline, parametrization, sparse-1d, hopper, hopper-snapshots, "
-        "peers-heavy-tailed (needs htspg[sb3]) or all (the 1-D figures)",
+        help="headline, parametrization, sparse-1d, pendulum-long, hopper, hopper-snapshots, "
+        "peers-heavy-tailed (needs htspg[sb3]) or all (parametrization and sparse-1d)",
     )
     r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
     r.add_argument(
         "--quick",
         action="store_true",
         help="a quarter of the step budget (hopper and peers-heavy-tailed: a tenth; "
-        "hopper-snapshots: 40 iterations)",
+        "pendulum-long: a fortieth; hopper-snapshots: 40 iterations)",
     )
     r.add_argument(
         "--with-peers",
@@ -444,7 +444,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     if len(seeds) < 10:
         print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
     for fig in figures:
-        if not load_tuned(fig.name) and fig.name not in catalog.UNTUNED_FIGURES:
+        tuned = load_tuned(catalog.tuned_source(fig.name))
+        if not tuned and fig.name not in catalog.UNTUNED_FIGURES:
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name
         run_figure(fig, out, seeds=seeds, executor=executor, seeds_per_job=args.seeds_per_job)

@@ -1,19 +1,22 @@
-"""The compiled rollout of the 1-D tasks (docs/design.md §3, "Backends").
+"""The compiled rollout of the 1-D tasks (docs/design.md §3, "Two ways to play the noise").
 
 :func:`htspg.rollout.rollout` plays a :class:`~htspg.rollout.RolloutNoise` step by step in
 numpy, every running trajectory at once; at the figures' small batches (B = 8–16 per seed) each
 step is a handful of numpy calls on a few dozen rows, so Python's call overhead decides the
 speed. Here the whole horizon loop — dynamics, termination, the location function (linear or
 MLP) applied to the pre-drawn standardized noise, the scale, clipping at the environment — is
-one numba function, compiled once per task and cached on disk, that plays the trajectories one
-after another and writes them out already laid out trajectory by trajectory.
+one numba function that plays the trajectories one after another and writes them out already
+laid out trajectory by trajectory.
 
-The dynamics are not copied: numba compiles the task's own ``step_row``, written with the same
-elementwise function as its numpy ``step``. The noise, horizons and initial states are drawn as
-before (:func:`htspg.rollout.draw_noise`), so the random streams are the same on both paths.
-With a linear location the two paths agree bit for bit; an MLP's ``tanh`` and matrix products
-are rounded differently by numpy (vectorized ``tanh``, BLAS) than by compiled scalar loops, so
-there they agree to about 1e-15 per step (tests/test_compiled.py).
+The dynamics are not copied: numba compiles the task's own ``step_row`` (and ``observe_row``),
+written with the same elementwise function as its numpy ``step``, into a C callback that the
+kernel calls. The kernel is compiled once for all tasks, and it and every callback are cached
+on disk (numba's ``cache=True``, beside each module), so a process pays the compilation only
+the first time on a machine. The noise, horizons and initial states are drawn as before
+(:func:`htspg.rollout.draw_noise`), so the random streams are the same on both paths. With a
+linear location on a 1-D state the two paths agree bit for bit; an MLP's ``tanh`` and matrix
+products are rounded differently by numpy (vectorized ``tanh``, BLAS) than here, so there they
+agree to the last bits (tests/test_compiled.py).
 
 numba is optional: :func:`available` says whether this path can run; without numba, or for a
 task without ``step_row`` (Sparse Hopper), rollouts take the numpy path.
@@ -85,58 +88,56 @@ def play(task: BatchedTask, policy: Policy, theta: Array, xi: Any) -> tuple[Arra
         np.ascontiguousarray(xi.noise, dtype=np.float64),
         xi.batch_size,
     )
-    kernel = _kernel(task.step_row, task.observe_row)
-    return kernel(
-        env, noise, (kind, loc_params, sizes, scale), len(task.event_reduce), task.obs_dim
+    step_row, observe_row = _callbacks(task.step_row, task.observe_row)
+    return _compiled_kernel()(
+        step_row,
+        observe_row,
+        env,
+        noise,
+        (kind, loc_params, sizes, scale),
+        len(task.event_reduce),
+        task.obs_dim,
     )
 
 
 @cache
-def _kernel(step_row: Callable[..., Any], observe_row: Callable[..., Any]) -> Any:
-    """The rollout kernel specialized to one task's row functions, compiled on first call
-    (numba caches the machine code on disk, so later processes load it)."""
+def _callbacks(step_row: Callable[..., Any], observe_row: Callable[..., Any]) -> tuple[Any, Any]:
+    """A task's row functions compiled into C callbacks of fixed signatures (cached on disk
+    beside the task's module), so that one compiled kernel serves every task."""
     import numba
-    from numba.extending import register_jitable
+    from numba import types
 
-    for function in compilable_functions():
-        if function not in _REGISTERED:
-            register_jitable(function)
-            _REGISTERED.add(function)
+    _register()
+    row = types.float64[::1]
+    step = numba.cfunc(types.void(row, row, row, row, row), cache=True, error_model="numpy")
+    observe = numba.cfunc(types.void(row, row), cache=True, error_model="numpy")
+    return step(step_row), observe(observe_row)
+
+
+@cache
+def _compiled_kernel() -> Any:
+    """:func:`kernel`, compiled on first use (and cached on disk beside this module)."""
+    import numba
+
+    _register()
     # error_model="numpy": no zero-division checks, whose branches keep loops from vectorizing
-    jit = numba.njit(error_model="numpy")
-    fast_tanh = numba.njit(inline="always", error_model="numpy")(tanh)
-    location = jit(_make_location(jit(_make_layer(fast_tanh))))
-    play_trajectory = jit(_make_trajectory(jit(step_row), jit(observe_row), location))
-    return jit(_make_kernel(play_trajectory))
+    return numba.njit(cache=True, error_model="numpy")(kernel)
 
 
-#: the compilable functions already registered with numba (registering twice would clash)
 _REGISTERED: set[Callable[..., Any]] = set()
 
 
-def _make_layer(tanh: Any) -> Any:
-    """One dense layer around a compiled :func:`tanh`."""
+def _register() -> None:
+    """Let numba compile the plain functions the kernel and the row functions call: the
+    tasks' :func:`~htspg.envs.base.compilable` dynamics and this module's helpers (in Python
+    they stay the plain functions)."""
+    from numba.extending import register_jitable
 
-    def layer(theta, offset, fan_in, fan_out, src, dst, hidden):  # type: ignore[no-untyped-def]
-        """``dst = src @ W + b`` (tanh'd if ``hidden``) with ``W[i, o]`` at
-        ``theta[offset + i·fan_out + o]`` and ``b`` after it; returns the next offset."""
-        weights = theta[offset : offset + fan_in * fan_out]
-        bias = theta[offset + fan_in * fan_out : offset + fan_in * fan_out + fan_out]
-        for o in range(fan_out):
-            dst[o] = 0.0
-        for i in range(fan_in):  # row by row of W: contiguous, so the inner loop vectorizes
-            x = src[i]
-            row = weights[i * fan_out : (i + 1) * fan_out]
-            for o in range(fan_out):
-                dst[o] += x * row[o]
-        for o in range(fan_out):
-            dst[o] += bias[o]
-        if hidden:
-            for o in range(fan_out):
-                dst[o] = tanh(dst[o])
-        return offset + fan_in * fan_out + fan_out
-
-    return layer
+    helpers = {tanh: "always", layer: "never", location: "never", trajectory: "never"}
+    for function in (*compilable_functions(), *helpers):
+        if function not in _REGISTERED:
+            register_jitable(inline=helpers.get(function, "never"), error_model="numpy")(function)
+            _REGISTERED.add(function)
 
 
 # tanh by expm1: Cody–Waite reduction of y = −2|x| to r = y − n ln 2 (ln 2 split in two so
@@ -164,115 +165,114 @@ def tanh(x: float) -> float:
     return math.copysign(-em1 / (2.0 + em1), x)
 
 
-def _make_location(layer: Any) -> Any:
-    """The location of one row around a compiled :func:`_layer`."""
-
-    def location(kind, theta, sizes, x, out, buf_a, buf_b):  # type: ignore[no-untyped-def]
-        """μ_θ(x) of one row into ``out``: linear θᵀ[x, 1], or the MLP's layers (tanh
-        hidden layers, linear output), in the parameter layout of :mod:`htspg.policies`."""
-        if kind == LINEAR:
-            obs_dim, act_dim = sizes[0], sizes[1]
-            for a in range(act_dim):
-                row = a * (obs_dim + 1)
-                acc = theta[row] * x[0]
-                for d in range(1, obs_dim):
-                    acc += theta[row + d] * x[d]
-                out[a] = acc + theta[row + obs_dim]
-            return
-        last = len(sizes) - 2
-        for i in range(sizes[0]):
-            buf_a[i] = x[i]
-        offset = 0
-        for k in range(last + 1):  # hidden layers alternate between the two buffers
-            fan_in, fan_out = sizes[k], sizes[k + 1]
-            if k == last:
-                src = buf_a if k % 2 == 0 else buf_b
-                offset = layer(theta, offset, fan_in, fan_out, src, out, False)
-            elif k % 2 == 0:
-                offset = layer(theta, offset, fan_in, fan_out, buf_a, buf_b, True)
-            else:
-                offset = layer(theta, offset, fan_in, fan_out, buf_b, buf_a, True)
-
-    return location
+def layer(theta, offset, fan_in, fan_out, src, dst, hidden):  # type: ignore[no-untyped-def]
+    """``dst = src @ W + b`` (tanh'd if ``hidden``) with ``W[i, o]`` at
+    ``theta[offset + i·fan_out + o]`` and ``b`` after it; returns the next layer's offset."""
+    weights = theta[offset : offset + fan_in * fan_out]
+    bias = theta[offset + fan_in * fan_out : offset + fan_in * fan_out + fan_out]
+    for o in range(fan_out):
+        dst[o] = 0.0
+    for i in range(fan_in):  # row by row of W: contiguous, so the inner loop vectorizes
+        x = src[i]
+        row = weights[i * fan_out : (i + 1) * fan_out]
+        for o in range(fan_out):
+            dst[o] += x * row[o]
+    for o in range(fan_out):
+        dst[o] += bias[o]
+    if hidden:
+        for o in range(fan_out):
+            dst[o] = tanh(dst[o])
+    return offset + fan_in * fan_out + fan_out
 
 
-def _make_trajectory(step_row: Any, observe_row: Any, location: Any) -> Any:
-    """One trajectory's horizon loop around compiled row functions (closed over: numba
-    treats them as constants and inlines the calls)."""
-
-    def trajectory(j, k, env, xi, policy, out, work):  # type: ignore[no-untyped-def]
-        """Play trajectory ``j`` into the output rows from ``k`` on; the next free row."""
-        params, low, high = env
-        initial_state, horizon, offset, noise, batch_size = xi
-        kind, theta, sizes, scale = policy
-        obs, action, reward, t_index, length, episode_return, terminated, totals = out
-        state, next_state, events, clipped, mu, buf_a, buf_b = work
-        seed = j // batch_size
-        state[:] = initial_state[j]
-        for t in range(horizon[j] + 1):
-            observe_row(state, obs[k])
-            location(kind, theta[seed], sizes, obs[k], mu, buf_a, buf_b)
-            for i in range(len(mu)):
-                a = mu[i] + scale[seed, i] * noise[offset[j] + t, i]
-                action[k, i] = a
-                clipped[i] = min(max(a, low[i]), high[i])  # clipped at the environment only
-            r, done = step_row(state, clipped, params, next_state, events)
-            reward[k], t_index[k] = r, t
-            episode_return[j] += r
-            totals[j] += events
-            length[j] += 1
-            k += 1
-            if done:
-                terminated[j] = True
-                break
-            state[:] = next_state
-        return k
-
-    return trajectory
+def location(kind, theta, sizes, x, out, buf_a, buf_b):  # type: ignore[no-untyped-def]
+    """μ_θ(x) of one row into ``out``: linear θᵀ[x, 1], or the MLP's layers (tanh hidden
+    layers, linear output), in the parameter layout of :mod:`htspg.policies`."""
+    if kind == LINEAR:
+        obs_dim, act_dim = sizes[0], sizes[1]
+        for a in range(act_dim):
+            row = a * (obs_dim + 1)
+            acc = theta[row] * x[0]
+            for d in range(1, obs_dim):
+                acc += theta[row + d] * x[d]
+            out[a] = acc + theta[row + obs_dim]
+        return
+    last = len(sizes) - 2
+    for i in range(sizes[0]):
+        buf_a[i] = x[i]
+    offset = 0
+    for k in range(last + 1):  # hidden layers alternate between the two buffers
+        fan_in, fan_out = sizes[k], sizes[k + 1]
+        if k == last:
+            src = buf_a if k % 2 == 0 else buf_b
+            offset = layer(theta, offset, fan_in, fan_out, src, out, False)
+        elif k % 2 == 0:
+            offset = layer(theta, offset, fan_in, fan_out, buf_a, buf_b, True)
+        else:
+            offset = layer(theta, offset, fan_in, fan_out, buf_b, buf_a, True)
 
 
-def _make_kernel(play_trajectory: Any) -> Any:
-    """The whole batch's loop around a compiled :func:`_make_trajectory` loop."""
+def trajectory(  # type: ignore[no-untyped-def]
+    j, k, step_row, observe_row, env, xi, policy, out, work
+):
+    """Play trajectory ``j`` into the output rows from ``k`` on; the next free row."""
+    params, low, high = env
+    initial_state, horizon, offset, noise, batch_size = xi
+    kind, theta, sizes, scale = policy
+    obs, action, reward, t_index, length, episode_return, terminated, totals = out
+    state, next_state, outcome, clipped, mu, buf_a, buf_b = work
+    seed = j // batch_size
+    state[:] = initial_state[j]
+    for t in range(horizon[j] + 1):
+        observe_row(state, obs[k])
+        location(kind, theta[seed], sizes, obs[k], mu, buf_a, buf_b)
+        for i in range(len(mu)):
+            a = mu[i] + scale[seed, i] * noise[offset[j] + t, i]
+            action[k, i] = a
+            clipped[i] = min(max(a, low[i]), high[i])  # clipped at the environment only
+        step_row(state, clipped, params, next_state, outcome)
+        reward[k], t_index[k] = outcome[0], t
+        episode_return[j] += outcome[0]
+        totals[j] += outcome[2:]
+        length[j] += 1
+        k += 1
+        if outcome[1] != 0.0:
+            terminated[j] = True
+            break
+        state[:] = next_state
+    return k
 
-    def kernel(env, xi, policy, n_events, obs_dim):  # type: ignore[no-untyped-def]
-        """Every trajectory of ``xi``, one after another; the arrays of :func:`play`."""
-        initial_state, noise = xi[0], xi[3]
-        sizes = policy[2]
-        n_traj, state_dim = initial_state.shape
-        act_dim, widest = sizes[len(sizes) - 1], sizes.max()
-        capacity = noise.shape[0]  # Σ (T + 1): every trajectory runs to its horizon at most
-        out = (
-            np.empty((capacity, obs_dim)),
-            np.empty((capacity, act_dim)),
-            np.empty(capacity),
-            np.empty(capacity, dtype=np.int64),
-            np.zeros(n_traj, dtype=np.int64),
-            np.zeros(n_traj),
-            np.zeros(n_traj, dtype=np.bool_),
-            np.zeros((n_traj, n_events)),
-        )
-        work = (
-            np.empty(state_dim),
-            np.empty(state_dim),
-            np.empty(n_events),
-            np.empty(act_dim),
-            np.empty(act_dim),
-            np.empty(widest),
-            np.empty(widest),
-        )
-        k = 0
-        for j in range(n_traj):
-            k = play_trajectory(j, k, env, xi, policy, out, work)
-        obs, action, reward, t_index, length, episode_return, terminated, totals = out
-        return (
-            obs[:k],
-            action[:k],
-            reward[:k],
-            t_index[:k],
-            length,
-            episode_return,
-            terminated,
-            totals,
-        )
 
-    return kernel
+def kernel(  # type: ignore[no-untyped-def]
+    step_row, observe_row, env, xi, policy, n_events, obs_dim
+):
+    """Every trajectory of ``xi``, one after another; the arrays of :func:`play`."""
+    initial_state, noise = xi[0], xi[3]
+    sizes = policy[2]
+    n_traj, state_dim = initial_state.shape
+    act_dim, widest = sizes[len(sizes) - 1], sizes.max()
+    capacity = noise.shape[0]  # Σ (T + 1): every trajectory runs to its horizon at most
+    out = (
+        np.empty((capacity, obs_dim)),
+        np.empty((capacity, act_dim)),
+        np.empty(capacity),
+        np.empty(capacity, dtype=np.int64),
+        np.zeros(n_traj, dtype=np.int64),
+        np.zeros(n_traj),
+        np.zeros(n_traj, dtype=np.bool_),
+        np.zeros((n_traj, n_events)),
+    )
+    work = (
+        np.empty(state_dim),
+        np.empty(state_dim),
+        np.empty(2 + n_events),
+        np.empty(act_dim),
+        np.empty(act_dim),
+        np.empty(widest),
+        np.empty(widest),
+    )
+    k = 0
+    for j in range(n_traj):
+        k = trajectory(j, k, step_row, observe_row, env, xi, policy, out, work)
+    obs, action, reward, t_index, length, episode_return, terminated, totals = out
+    return obs[:k], action[:k], reward[:k], t_index[:k], length, episode_return, terminated, totals

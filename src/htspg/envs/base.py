@@ -48,7 +48,9 @@ def compilable(function: Callable[..., Any]) -> Callable[..., Any]:
 
     In Python it stays the plain numpy function (the reference path); the compiled rollout
     registers every marked function with numba before it compiles a ``step_row``, so the
-    same code runs compiled on scalars (see :mod:`htspg.compiled`).
+    same code runs compiled on scalars (see :mod:`htspg.compiled`). Keep a task's marked
+    functions in the module of its ``step_row``: numba's disk cache notices a change to the
+    compiled function's own file only.
     """
     _COMPILABLE.append(function)
     return function
@@ -122,11 +124,12 @@ class BatchedTask(ABC):
 
     Compiled form (optional; see :mod:`htspg.compiled`):
         step_row: the dynamics of one copy as a plain function the compiled rollout compiles,
-            ``step_row(state, clipped_action, params, next_state, events) -> (reward,
-            terminated)``, filling ``next_state`` and ``events`` (in ``event_reduce``'s
-            order); written with the same elementwise function as :meth:`step`, so the
-            dynamics exist once. None (default): the task has no compiled form and rollouts
-            take the numpy path (Sparse Hopper, whose step is MuJoCo's).
+            ``step_row(state, clipped_action, params, next_state, outcome)``, filling
+            ``next_state`` and ``outcome``: the reward, 1.0 if the step terminates (else 0.0)
+            and the events in ``event_reduce``'s order; written with the same elementwise
+            function as :meth:`step`, so the dynamics exist once. None (default): the task
+            has no compiled form and rollouts take the numpy path (Sparse Hopper, whose step
+            is MuJoCo's).
         observe_row: ``observe_row(state, obs)`` filling one copy's observation (default:
             the state itself); :meth:`row_params` gives ``step_row``'s ``params``.
 
@@ -165,7 +168,7 @@ class BatchedTask(ABC):
     quick_factor: ClassVar[float] = 0.25
     suite: ClassVar[str] = ""
     renderable: ClassVar[bool] = False
-    step_row: ClassVar[Callable[..., tuple[float, bool]] | None] = None
+    step_row: ClassVar[Callable[..., None] | None] = None
     observe_row: ClassVar[Callable[[Array, Array], None]] = staticmethod(observe_state_row)
     defaults: ClassVar[dict[str, Any]] = {}
     algorithm_defaults: ClassVar[dict[str, dict[str, Any]]] = {}

@@ -31,12 +31,12 @@ def transition(s: Array, a: Array) -> tuple[Array, Array, Array]:
 
 
 def step_row(
-    state: Array, action: Array, params: Array, next_state: Array, events: Array
-) -> tuple[float, bool]:
-    """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled)."""
+    state: Array, action: Array, params: Array, next_state: Array, outcome: Array
+) -> None:
+    """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled):
+    ``outcome`` gets the reward, termination (1.0 or 0.0) and the coin event."""
     next_state[0], reward, terminated = transition(state[0], action[0])
-    events[0] = reward
-    return reward, terminated
+    outcome[0], outcome[1], outcome[2] = reward, 1.0 * terminated, reward
 
 
 @dataclass(frozen=True)

@@ -48,14 +48,13 @@ def transition(s: Array, a: Array, action_cost: float) -> tuple[Array, Array, Ar
 
 
 def step_row(
-    state: Array, action: Array, params: Array, next_state: Array, events: Array
-) -> tuple[float, bool]:
+    state: Array, action: Array, params: Array, next_state: Array, outcome: Array
+) -> None:
     """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled);
-    ``params`` holds the action cost."""
-    next_state[0], reward, terminated, events[0], events[1] = transition(
-        state[0], action[0], params[0]
-    )
-    return reward, terminated
+    ``params`` holds the action cost, ``outcome`` gets the reward, termination (1.0 or 0.0)
+    and the far and near goal events."""
+    next_state[0], reward, terminated, far, near = transition(state[0], action[0], params[0])
+    outcome[0], outcome[1], outcome[2], outcome[3] = reward, 1.0 * terminated, far, near
 
 
 @dataclass(frozen=True)

@@ -47,15 +47,15 @@ def transition(
 
 
 def step_row(
-    state: Array, action: Array, params: Array, next_state: Array, events: Array
-) -> tuple[float, bool]:
+    state: Array, action: Array, params: Array, next_state: Array, outcome: Array
+) -> None:
     """:func:`transition` of one copy, in the compiled rollout's row form (htspg.compiled);
-    ``params`` holds g, the angle limit in radians and the speed limit (∞: none)."""
+    ``params`` holds g, the angle limit in radians and the speed limit (∞: none);
+    ``outcome`` gets the reward, termination (never) and the upright event."""
     next_state[0], next_state[1], reward = transition(
         state[0], state[1], action[0], params[0], params[1], params[2]
     )
-    events[0] = reward
-    return reward, False
+    outcome[0], outcome[1], outcome[2] = reward, 0.0, reward
 
 
 def observe_row(state: Array, obs: Array) -> None:

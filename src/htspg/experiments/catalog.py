@@ -22,7 +22,11 @@ TUNING_SEEDS = tuple(range(100, 105))
 REPORT_SEEDS = tuple(range(10))
 #: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
 #: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
-FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1}
+FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025}
+#: figures that give their tasks a multiple of the task's budget
+FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0}
+#: figures that take the tuned values of another figure (the same entries at another budget)
+TUNED_FROM = {"pendulum-long": "sparse-1d"}
 #: the SB3 PPO policies of ``peers-heavy-tailed``: SB3's own Gaussian, and two htspg families
 PPO_FAMILIES = {
     "gaussian": "PPO (SB3, Gaussian)",
@@ -53,7 +57,13 @@ def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, 
     """The step budget of a task (environment steps simulated per seed, all batches, the same
     for every entry of a panel), an iteration cap it never reaches, evaluations spaced by
     steps."""
-    return budget_values(TASKS[env], quick_factor(env, figure_name) if quick else 1.0)
+    factor = quick_factor(env, figure_name) if quick else 1.0
+    return budget_values(TASKS[env], factor * FIGURE_BUDGET_FACTORS.get(figure_name, 1.0))
+
+
+def tuned_source(figure_name: str) -> str:
+    """The figure whose stored tuning a figure applies (its own, or ``TUNED_FROM``'s)."""
+    return TUNED_FROM.get(figure_name, figure_name)
 
 
 def entry_key(entry: Entry) -> str:
@@ -204,6 +214,12 @@ def _base_figures() -> dict[str, Figure]:
             "tasks, plus HT-SPG with independent batches",
             tuple(e for env in ("mario", "pmc", "pendulum") for e in _sparse_entries(env)),
         ),
+        "pendulum-long": Figure(
+            "pendulum-long",
+            "Sparse Pendulum at ten times the budget: the sparse-1d panel's methods and tuned "
+            "values at 10⁷ environment steps per seed",
+            tuple(_sparse_entries("pendulum")),
+        ),
         "hopper": Figure(
             "hopper",
             "Sparse Hopper: HT-SPG (Cauchy) with demonstrations vs LOGO with the same "
@@ -307,7 +323,7 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     if name not in figures:
         raise choice_error("figure", name, [*figures, "all"])
     fig = figures[name]
-    chosen = load_tuned(name).get("entries", {}) if tuned else {}
+    chosen = load_tuned(tuned_source(name)).get("entries", {}) if tuned else {}
     entries = []
     for e in fig.entries:
         overrides = {**e.overrides, **budget_overrides(e.env, quick, name)}
@@ -320,7 +336,7 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     suffix = ""
     if quick and name != "headline":
         factor = quick_factor(fig.entries[0].env, name)
-        share = {0.25: "a quarter", 0.1: "a tenth"}.get(factor, f"{factor:g}")
+        share = {0.25: "a quarter", 0.1: "a tenth", 0.025: "a fortieth"}.get(factor, f"{factor:g}")
         suffix = f" (quick: {share} of the step budget)"
     if quick and name == "hopper-snapshots":
         suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"
