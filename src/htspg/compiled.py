@@ -76,25 +76,23 @@ def play(task: BatchedTask, policy: Policy, theta: Array, xi: Any) -> tuple[Arra
     """
     kind, loc_params, sizes = _location_args(policy, theta)
     scale = np.ascontiguousarray(policy.numpy_scale(theta), dtype=np.float64)
-    env = (
+    step_row, observe_row = _callbacks(task.step_row, task.observe_row)
+    # plain arrays and numbers only: numba types a tuple argument slowly (≈ 40 µs a call)
+    return _compiled_kernel()(
+        step_row,
+        observe_row,
         np.ascontiguousarray(task.row_params(), dtype=np.float64),
         np.asarray(task.action_low, dtype=np.float64),
         np.asarray(task.action_high, dtype=np.float64),
-    )
-    noise = (
         np.ascontiguousarray(xi.initial_state, dtype=np.float64),
         xi.horizon,
         xi.offset,
         np.ascontiguousarray(xi.noise, dtype=np.float64),
         xi.batch_size,
-    )
-    step_row, observe_row = _callbacks(task.step_row, task.observe_row)
-    return _compiled_kernel()(
-        step_row,
-        observe_row,
-        env,
-        noise,
-        (kind, loc_params, sizes, scale),
+        kind,
+        loc_params,
+        sizes,
+        scale,
         len(task.event_reduce),
         task.obs_dim,
     )
@@ -172,11 +170,24 @@ def layer(theta, offset, fan_in, fan_out, src, dst, hidden):  # type: ignore[no-
     bias = theta[offset + fan_in * fan_out : offset + fan_in * fan_out + fan_out]
     for o in range(fan_out):
         dst[o] = 0.0
-    for i in range(fan_in):  # row by row of W: contiguous, so the inner loop vectorizes
+    i = 0
+    # Rows of W four at a time, added in order: the sums round as the row-by-row loop's,
+    # with a quarter of its loads and stores of dst. Contiguous rows: the loop vectorizes.
+    while i + 4 <= fan_in:
+        x0, x1, x2, x3 = src[i], src[i + 1], src[i + 2], src[i + 3]
+        r0 = weights[i * fan_out : (i + 1) * fan_out]
+        r1 = weights[(i + 1) * fan_out : (i + 2) * fan_out]
+        r2 = weights[(i + 2) * fan_out : (i + 3) * fan_out]
+        r3 = weights[(i + 3) * fan_out : (i + 4) * fan_out]
+        for o in range(fan_out):
+            dst[o] = (((dst[o] + x0 * r0[o]) + x1 * r1[o]) + x2 * r2[o]) + x3 * r3[o]
+        i += 4
+    while i < fan_in:
         x = src[i]
         row = weights[i * fan_out : (i + 1) * fan_out]
         for o in range(fan_out):
             dst[o] += x * row[o]
+        i += 1
     for o in range(fan_out):
         dst[o] += bias[o]
     if hidden:
@@ -222,7 +233,10 @@ def trajectory(  # type: ignore[no-untyped-def]
     obs, action, reward, t_index, length, episode_return, terminated, totals = out
     state, next_state, outcome, clipped, mu, buf_a, buf_b = work
     seed = j // batch_size
-    state[:] = initial_state[j]
+    # element loops, not slice operations: these arrays hold one to three numbers, and a
+    # slice operation costs more than the arithmetic
+    for i in range(len(state)):
+        state[i] = initial_state[j, i]
     for t in range(horizon[j] + 1):
         observe_row(state, obs[k])
         location(kind, theta[seed], sizes, obs[k], mu, buf_a, buf_b)
@@ -233,22 +247,26 @@ def trajectory(  # type: ignore[no-untyped-def]
         step_row(state, clipped, params, next_state, outcome)
         reward[k], t_index[k] = outcome[0], t
         episode_return[j] += outcome[0]
-        totals[j] += outcome[2:]
+        for e in range(totals.shape[1]):
+            totals[j, e] += outcome[2 + e]
         length[j] += 1
         k += 1
         if outcome[1] != 0.0:
             terminated[j] = True
             break
-        state[:] = next_state
+        for i in range(len(state)):
+            state[i] = next_state[i]
     return k
 
 
 def kernel(  # type: ignore[no-untyped-def]
-    step_row, observe_row, env, xi, policy, n_events, obs_dim
-):
-    """Every trajectory of ``xi``, one after another; the arrays of :func:`play`."""
-    initial_state, noise = xi[0], xi[3]
-    sizes = policy[2]
+    step_row, observe_row, params, low, high, initial_state, horizon, offset, noise,
+    batch_size, kind, theta, sizes, scale, n_events, obs_dim,
+):  # fmt: skip
+    """Every trajectory of the noise, one after another; the arrays of :func:`play`."""
+    env = (params, low, high)
+    xi = (initial_state, horizon, offset, noise, batch_size)
+    policy = (kind, theta, sizes, scale)
     n_traj, state_dim = initial_state.shape
     act_dim, widest = sizes[len(sizes) - 1], sizes.max()
     capacity = noise.shape[0]  # Σ (T + 1): every trajectory runs to its horizon at most
