@@ -13,9 +13,10 @@ autograd pass over every step, as main ran before the compiled path). Ratios are
 Part 2 (``--jax``, needs ``pip install jax``): the rollout alone of Sparse Pendulum with the
 MLP, 10 seeds, at B = 8, 16 and 256 per seed, numba (htspg.compiled) against the same rollout
 written in JAX (``jit`` of a ``lax.scan`` over time, ``vmap`` over trajectories, float64; a
-trajectory that has ended is masked, since a scan cannot shrink its batch), with the compile
-time of each, the largest difference from the numpy path and whether two calls agree bit for
-bit. Single core: torch, BLAS and XLA use one thread.
+trajectory that has ended is masked, since a scan cannot shrink its batch), with the seconds
+of each one's first call (numba: loading its disk cache, or compiling on a new machine; JAX:
+tracing and compiling for each new padded shape), the largest difference from the numpy path
+and whether two calls agree bit for bit. Single core: torch, BLAS and XLA use one thread.
 """
 
 from __future__ import annotations
@@ -153,7 +154,7 @@ def part_jax() -> None:
     """Print the numba-vs-JAX rollout table."""
     import jax
 
-    print(f"\n{'Sparse Pendulum rollout, MLP 64-64, 10 seeds':<46} {'compile s':>9} "
+    print(f"\n{'Sparse Pendulum rollout, MLP 64-64, 10 seeds':<46} {'1st call':>9} "
           f"{'steps/s':>9} {'max |Δ| vs numpy':>17} {'repeatable':>10}")  # fmt: skip
     task = make_task("pendulum")
     config = make_config("pendulum", "htspg", "cauchy", seeds=tuple(range(10)))

@@ -13,7 +13,7 @@ import pytest
 from htspg.errors import HtspgError
 from htspg.experiments import runfolder, runner
 from htspg.experiments.config import TrainConfig, make_config
-from htspg.experiments.store import load_checkpoint
+from htspg.experiments.store import load_checkpoint, save_checkpoint
 from htspg.experiments.training import train
 
 SPEC_COLUMNS = [
@@ -227,6 +227,27 @@ def test_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
     train(_config(iterations=5), tmp_path, progress=False)
     with pytest.raises(HtspgError, match=r"differs in: algo_params.lr.*--restart"):
         train(_config(iterations=8, lr=3e-4), tmp_path, progress=False)
+
+
+def test_a_run_from_before_the_compiled_rollout_resumes_on_the_numpy_path(tmp_path: Path) -> None:
+    """A checkpoint and config.json without ``backend`` (htspg before the compiled rollout)
+    were played by the numpy path: resuming them on the compiled path is refused with the way
+    out, and ``--backend numpy`` resumes them to the numbers of an uninterrupted run."""
+    train(_config(iterations=5, backend="numpy"), tmp_path, progress=False)
+    for seed_dir in (tmp_path / "mario" / "htspg-cauchy").iterdir():
+        ckpt = seed_dir / "checkpoint.npz"
+        arrays, meta = load_checkpoint(ckpt)
+        del meta["fingerprint"]["backend"], meta["format"]
+        save_checkpoint(ckpt, arrays, meta)
+        config = json.loads((seed_dir / "config.json").read_text())
+        del config["backend"]
+        (seed_dir / "config.json").write_text(json.dumps(config))
+    with pytest.raises(HtspgError, match="played by the numpy rollout; resume it with --backend"):
+        train(_config(iterations=8), tmp_path, progress=False)
+    train(_config(iterations=8, backend="numpy"), tmp_path, progress=False)
+    train(_config(iterations=8, backend="numpy"), tmp_path / "whole", progress=False)
+    resumed, whole = _seed_dir(tmp_path, 0), _seed_dir(tmp_path / "whole", 0)
+    assert _without_wall(_progress(resumed)[1]) == _without_wall(_progress(whole)[1])
 
 
 def test_checkpoint_beyond_the_budget_is_refused(tmp_path: Path) -> None:

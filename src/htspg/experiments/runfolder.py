@@ -152,6 +152,7 @@ def config_from_json(raw: dict[str, Any]) -> TrainConfig:
     """The config of a ``config.json``: the nested form, or the flat one of htspg 0.1 (whose
     every hyperparameter sat at the top level, those of other algorithms included)."""
     values = {OLD_NAMES.get(k, k): v for k, v in raw.items() if k not in RECORD_KEYS}
+    values.setdefault("backend", "numpy")  # written before the compiled rollout existed
     env, algo, policy = values.pop("env"), values.pop("algo"), values.pop("policy")
     if "algo_params" not in values:  # flat: keep what this algorithm and family take
         from htspg.distributions import family_params

@@ -263,8 +263,14 @@ def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> N
             "be resumed: run with --restart to start over, or use another --out (its finished "
             "runs can still be evaluated and plotted)"
         )
+    old = {"backend": "numpy", **old}  # written before the compiled rollout existed
     if old != new:
         diff = fingerprint_diff(old, new)
+        if diff == ["backend"]:
+            raise HtspgError(
+                f"checkpoint {ckpt} was played by the {old['backend']} rollout; resume it with "
+                f"--backend {old['backend']}, or run with --restart to start over"
+            )
         raise HtspgError(
             f"checkpoint {ckpt} was written by a different configuration (differs in: "
             f"{', '.join(diff)}); run with --restart to start over, or use another --out"
