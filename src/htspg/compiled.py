@@ -102,14 +102,23 @@ def play(task: BatchedTask, policy: Policy, theta: Array, xi: Any) -> tuple[Arra
 def _callbacks(step_row: Callable[..., Any], observe_row: Callable[..., Any]) -> tuple[Any, Any]:
     """A task's row functions compiled into C callbacks of fixed signatures (cached on disk
     beside the task's module), so that one compiled kernel serves every task."""
-    import numba
     from numba import types
 
     _register()
     row = types.float64[::1]
-    step = numba.cfunc(types.void(row, row, row, row, row), cache=True, error_model="numpy")
-    observe = numba.cfunc(types.void(row, row), cache=True, error_model="numpy")
-    return step(step_row), observe(observe_row)
+    step = _cfunc(types.void(row, row, row, row, row), step_row)
+    return step, _cfunc(types.void(row, row), observe_row)
+
+
+def _cfunc(signature: Any, function: Callable[..., Any]) -> Any:
+    """``function`` as a numba C callback, cached on disk where numba can place a cache (not
+    for a function without a source file, e.g. one made by ``exec``: compiled afresh)."""
+    import numba
+
+    try:
+        return numba.cfunc(signature, cache=True, error_model="numpy")(function)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return numba.cfunc(signature, error_model="numpy")(function)
 
 
 @cache
