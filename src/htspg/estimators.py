@@ -36,10 +36,11 @@ class GradientEstimate:
 def score_weighted_sum(policy: Policy, theta: Array, batch: Batch, weight: Array) -> Array:
     """``(1/B) Σ_steps weight · ∇log π_θ(a|s)`` for each seed, as ``[S, d]``.
 
-    One autograd pass per seed over its steps: a seed's gradient is then computed from
-    exactly the same numbers, in the same order, alone or batched with other seeds. Steps of
-    weight 0 add nothing and are left out of the pass: with a sparse reward (every step before
-    a trajectory's first reward, and whole trajectories that earn none) that is most of them.
+    One autograd pass per seed over its steps (a linear location whose family gives its
+    (log f)': the closed form instead): a seed's gradient is then computed from exactly the
+    same numbers, in the same order, alone or batched with other seeds. Steps of weight 0 add
+    nothing and are left out: with a sparse reward (every step after a trajectory's last
+    reward, and whole trajectories that earn none) that is most of them.
     """
     if isinstance(policy.location, LinearLocation) and policy.family.dlogf is not None:
         return _linear_score_weighted_sum(policy, theta, batch, weight)

@@ -216,3 +216,18 @@ def test_parse_seeds_rejects(text: str, message: str) -> None:
     """Bad seed texts raise an HtspgError quoting them."""
     with pytest.raises(HtspgError, match=message):
         parse_seeds(text)
+
+
+def test_the_fingerprint_holds_the_backend_that_acts() -> None:
+    """``compiled`` only where the compiled path plays the run: a 1-D task under htspg's own
+    trainer; Sparse Hopper and the SB3 peers play numpy (or SB3) whatever was asked, so their
+    run folders resume under either value."""
+    assert make_config("pendulum", "htspg", "cauchy").fingerprint()["backend"] == "compiled"
+    numpy_run = make_config("pendulum", "htspg", "cauchy", backend="numpy")
+    assert numpy_run.fingerprint()["backend"] == "numpy"
+    hopper = make_config("hopper", "htspg", "cauchy")
+    assert (
+        hopper.fingerprint()
+        == make_config("hopper", "htspg", "cauchy", backend="numpy").fingerprint()
+    )
+    assert make_config("mario", "sb3-ppo", "gaussian").rollout_backend() == "numpy"

@@ -156,11 +156,25 @@ class TrainConfig:
         return d
 
     def fingerprint(self) -> dict[str, Any]:
-        """What a checkpoint must match to be resumed: all but seeds, budget and bookkeeping."""
+        """What a checkpoint must match to be resumed: all but seeds, budget and bookkeeping;
+        the rollout backend as it acts (``numpy`` where the compiled path does not apply)."""
         d = self.to_json()
         for key in NOT_FINGERPRINTED:
             d.pop(key)
+        d["backend"] = self.rollout_backend()
         return d
+
+    def rollout_backend(self) -> str:
+        """The backend that plays this run's trajectories: ``compiled`` when asked for and the
+        run has a compiled form (htspg's own trainer, a task with ``step_row``, a linear or
+        MLP location); otherwise ``numpy`` (numba missing aside: then numpy as well)."""
+        compiled = (
+            self.backend == "compiled"
+            and trainer_name(self.algo) == "native"
+            and self.env in TASKS
+            and TASKS[self.env].step_row is not None
+        )
+        return "compiled" if compiled else "numpy"
 
 
 def fingerprint_diff(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
