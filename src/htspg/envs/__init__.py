@@ -24,6 +24,7 @@ from typing import Any
 import gymnasium as gym
 
 from htspg.envs.base import BatchedTask, BatchedTaskEnv, Transition
+from htspg.envs.gym_mountain_car import GymMountainCar
 from htspg.envs.hopper import SparseHopper
 from htspg.envs.hopper_params import SparseHopperParams
 from htspg.envs.mario import Mario1D, MarioParams
@@ -113,7 +114,7 @@ def make_task(name: str, **kwargs: Any) -> BatchedTask:
     return TASKS[canonical_env_name(name)](**kwargs)
 
 
-for _task in (Mario1D, PathologicalMountainCar, SparsePendulum, SparseHopper):
+for _task in (Mario1D, PathologicalMountainCar, SparsePendulum, SparseHopper, GymMountainCar):
     register_task(_task)
 del _task
 
@@ -122,6 +123,7 @@ __all__ = [
     "TASKS",
     "BatchedTask",
     "BatchedTaskEnv",
+    "GymMountainCar",
     "Mario1D",
     "MarioParams",
     "PathologicalMountainCar",
