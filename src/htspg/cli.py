@@ -364,7 +364,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         for r in results:
             print(
                 f"{r['run_dir']}: success rate {r['success_rate']:.3f}, mean return "
-                f"{r['mean_return']:.3f}, mean episode length {r['episode_length']:.1f}"
+                f"{r['mean_return']:.3f}, mean episode length {r['episode_length']:.1f}; "
+                f"deterministic: success rate {r['det_success_rate']:.3f}, mean return "
+                f"{r['det_mean_return']:.3f}"
             )
     return 0
 

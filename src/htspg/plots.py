@@ -40,17 +40,19 @@ class Panel:
 def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "mean") -> None:
     """One column per panel: success rate (top) and return (bottom) against environment steps.
 
-    Lines are the ``statistic`` ("mean" or "iqm") over seeds, bands its 95% bootstrap interval.
+    Lines are the ``statistic`` ("mean" or "iqm") over seeds, bands its 95% bootstrap interval;
+    solid: the stochastic policy's evaluations, dashed (where the runs have them): the
+    deterministic policy's, in the same colour.
     """
     n = len(panels)
     fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 7.0), squeeze=False, layout="constrained")
+    dashed = False
     for col, panel in enumerate(panels):
         for curves in panel.curves:
-            for row, values in enumerate((curves.success, curves.returns)):
-                ax = axes[row, col]
-                point, lo, hi = bootstrap_ci(values, statistic)
-                (line,) = ax.plot(curves.steps, point, label=f"{curves.label} (n={len(values)})")
-                ax.fill_between(curves.steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            pairs = ((curves.success, curves.det_success), (curves.returns, curves.det_returns))
+            for row, (values, det) in enumerate(pairs):
+                _plot_modes(axes[row, col], curves, values, det, statistic)
+                dashed |= det is not None
         top, bottom = axes[0, col], axes[1, col]
         top.set_title(panel.title)
         top.set_ylabel(panel.success_label)
@@ -67,11 +69,25 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     ncol = legend_columns(labels, 4.6 * n, most=4)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     label = "mean" if statistic == "mean" else "interquartile mean"
-    fig.suptitle(f"{label} over seeds, 95% bootstrap interval")
+    modes = "; solid: stochastic policy, dashed: deterministic policy" if dashed else ""
+    fig.suptitle(f"{label} over seeds, 95% bootstrap interval{modes}")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def _plot_modes(
+    ax: plt.Axes, curves: SeedCurves, values: Array, det: Array | None, statistic: str
+) -> None:
+    """One configuration's curve and band in ``ax``; its deterministic curve dashed, if any."""
+    point, lo, hi = bootstrap_ci(values, statistic)
+    (line,) = ax.plot(curves.steps, point, label=f"{curves.label} (n={len(values)})")
+    ax.fill_between(curves.steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+    if det is not None:
+        point, lo, hi = bootstrap_ci(det, statistic)
+        ax.plot(curves.steps, point, color=line.get_color(), ls="--", lw=1.2)
+        ax.fill_between(curves.steps, lo, hi, color=line.get_color(), alpha=0.08, lw=0)
 
 
 def legend_columns(labels: list[str], width_in: float, most: int) -> int:
@@ -129,6 +145,23 @@ def _fmt_ci(point: float, lo: float, hi: float, digits: int = 2) -> str:
     return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
+#: the deterministic policy's columns of :func:`results_table`, where runs have them:
+#: summary key, heading, digits
+DETERMINISTIC_COLUMNS = (
+    ("final_det_success_rate", "final success rate, deterministic", 2),
+    ("final_det_mean_return", "final return, deterministic", 1),
+)
+
+
+def _optional_cell(summaries: Sequence[dict], key: str, digits: int = 2) -> str:
+    """A table cell of the mean of ``key`` over seeds with its 95% interval; "–" where a
+    seed's summary lacks it."""
+    values = [s.get(key) for s in summaries]
+    if None in values:
+        return "| – "
+    return f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(np.array(values))), digits=digits)} "
+
+
 def results_table(
     panels: Sequence[Panel], threshold: float = 0.9, traps: dict[str, str] | None = None
 ) -> str:
@@ -143,25 +176,26 @@ def results_table(
         for key, heading in (traps or {}).items()
         if any(key in c.summaries[0] for panel in panels for c in panel.curves)
     ]
+    det = [
+        (key, heading, digits)
+        for key, heading, digits in DETERMINISTIC_COLUMNS
+        if any(key in c.summaries[0] for panel in panels for c in panel.curves)
+    ]
     lines = [
         "| task | configuration | seeds | final success rate [95% CI] "
         + "".join(f"| {heading} [95% CI] " for _, heading in columns)
-        + f"| final return [95% CI] | seeds reaching {threshold:g} | median steps to "
+        + "| final return [95% CI] "
+        + "".join(f"| {heading} [95% CI] " for _, heading, _ in det)
+        + f"| seeds reaching {threshold:g} | median steps to "
         f"{threshold:g} | env steps / seed | wall s / run |",
-        "|---|---|---|---|" + "---|" * len(columns) + "---|---|---|---|---|",
+        "|---|---|---|---|" + "---|" * (len(columns) + len(det)) + "---|---|---|---|---|",
     ]
     for panel in panels:
         for c in panel.curves:
             succ = np.array([s["final_success_rate"] for s in c.summaries])
             ret = np.array([s["final_mean_return"] for s in c.summaries])
-            trap = ""
-            for key, _ in columns:
-                rates = [s.get(key) for s in c.summaries]
-                trap += (
-                    f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(np.array(rates))))} "
-                    if None not in rates
-                    else "| – "
-                )
+            trap = "".join(_optional_cell(c.summaries, key) for key, _ in columns)
+            dets = "".join(_optional_cell(c.summaries, key, digits) for key, _, digits in det)
             reach = steps_to_threshold(c.raw, threshold)
             reached = np.isfinite(reach)
             median = f"{np.median(reach[reached]):.3g}" if reached.any() else "never"
@@ -170,7 +204,7 @@ def results_table(
             lines.append(
                 f"| {panel.title} | {c.label} | {len(succ)} "
                 f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(succ)))} {trap}"
-                f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(ret)), digits=1)} "
+                f"| {_fmt_ci(*(float(v) for v in bootstrap_ci(ret)), digits=1)} {dets}"
                 f"| {reached.sum()}/{len(reach)} | {median} | {steps:.3g} | {wall:.1f} |"
             )
     return "\n".join(lines) + "\n"

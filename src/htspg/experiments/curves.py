@@ -28,6 +28,9 @@ class SeedCurves:
     returns: Array  # [n_seeds, n_grid]
     summaries: list[dict]
     raw: list[tuple[Array, Array]]  # per seed: (env_steps, eval success) of every evaluation
+    # the deterministic policy's (eval_det_*), where every seed's evaluations have them
+    det_success: Array | None = None
+    det_returns: Array | None = None
 
 
 def seed_folders(config_dir: Path) -> list[Path]:
@@ -89,6 +92,8 @@ def load_curves(
     success = np.empty((len(tables), grid_points))
     returns = np.empty_like(success)
     raw = []
+    has_det = all(r.get("eval_det_success_rate") is not None for rows in tables for r in rows)
+    det = np.empty((2, *success.shape)) if has_det else None
     for i, rows in enumerate(tables):
         x = np.array([r["env_steps"] for r in rows])
         y = np.array([r["eval_success_rate"] for r in rows])
@@ -96,7 +101,19 @@ def load_curves(
         success[i] = y[idx]
         returns[i] = np.array([r["eval_mean_return"] for r in rows])[idx]
         raw.append((x, y))
-    return SeedCurves(label or Path(config_dir).name, steps, success, returns, summaries, raw)
+        if det is not None:
+            for k, column in enumerate(("eval_det_success_rate", "eval_det_mean_return")):
+                det[k, i] = np.array([r[column] for r in rows], dtype=np.float64)[idx]
+    return SeedCurves(
+        label or Path(config_dir).name,
+        steps,
+        success,
+        returns,
+        summaries,
+        raw,
+        det_success=None if det is None else det[0],
+        det_returns=None if det is None else det[1],
+    )
 
 
 def load_metric(

@@ -1,22 +1,26 @@
-"""Evaluation of policies on fresh, fixed-length episodes (docs/design.md §1 success measures)."""
+"""Evaluation of policies on fresh, fixed-length episodes (docs/design.md §1 success measures),
+in two modes side by side: the stochastic policy (``a = μ + σε``), and the deterministic one
+that plays its location (``a = μ``, every standardized noise ``ε`` zero). Each mode draws its
+episodes from its own random stream, so adding one never changes the other's numbers.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from htspg.envs.base import BatchedTask
 from htspg.policies import Policy
-from htspg.rollout import draw_noise, rollout
+from htspg.rollout import Batch, draw_noise, rollout
 
 Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Per-seed results of evaluation episodes of the stochastic policy.
+    """Per-seed results of evaluation episodes (of one mode).
 
     Attributes:
         success_rate: mean over episodes of the task's success measure.
@@ -40,7 +44,43 @@ def evaluate(
 ) -> Evaluation:
     """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed (stochastic)."""
     xi = draw_noise(task, policy.family, rngs, episodes, horizon=task.max_episode_steps)
-    batch = rollout(task, policy, theta, xi)
+    return _summarize(task, rollout(task, policy, theta, xi))
+
+
+def evaluate_deterministic(
+    task: BatchedTask,
+    policy: Policy,
+    theta: Array,
+    rngs: list[np.random.Generator],
+    episodes: int,
+) -> Evaluation:
+    """As :func:`evaluate`, with the policy's location as the action (the standardized noise
+    all zeros); the initial states come from ``rngs``, drawn as :func:`evaluate` draws them."""
+    xi = draw_noise(task, policy.family, rngs, episodes, horizon=task.max_episode_steps)
+    xi = replace(xi, noise=np.zeros_like(xi.noise))
+    return _summarize(task, rollout(task, policy, theta, xi))
+
+
+#: the evaluation modes by the prefix of their progress columns (``eval_*``, ``eval_det_*``)
+#: and summary keys (``final_*``, ``final_det_*``)
+MODES = {"": evaluate, "det_": evaluate_deterministic}
+#: how figures, tables and ``htspg evaluate`` name the modes
+MODE_LABELS = {"": "stochastic", "det_": "deterministic"}
+
+
+def evaluate_modes(
+    task: BatchedTask,
+    policy: Policy,
+    theta: Array,
+    rngs: dict[str, list[np.random.Generator]],
+    episodes: int,
+) -> dict[str, Evaluation]:
+    """Both modes of :data:`MODES`, mode ``m`` drawing from ``rngs[m]``."""
+    return {mode: run(task, policy, theta, rngs[mode], episodes) for mode, run in MODES.items()}
+
+
+def _summarize(task: BatchedTask, batch: Batch) -> Evaluation:
+    """Per-seed means of a batch of evaluation episodes."""
     events = {name: batch.per_seed(v) for name, v in batch.events.items()}
     return Evaluation(
         success_rate=events[task.success_event],

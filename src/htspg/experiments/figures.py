@@ -185,7 +185,9 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         figure.description,
         results_table(figure_panels, figure.threshold, traps),
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
-        "policy; means over seeds with 95% percentile-bootstrap intervals.\n",
+        "policy (the deterministic columns: of its location, the noise set to zero; SB3: "
+        "predict(deterministic=True)); means over seeds with 95% percentile-bootstrap "
+        "intervals.\n",
     )
     for env, folders in metric_folders.items():
         results[env] = hopper_outputs(

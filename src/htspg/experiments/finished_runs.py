@@ -17,7 +17,7 @@ import numpy as np
 
 from htspg.errors import HtspgError
 from htspg.experiments.curves import SeedCurves, load_curves
-from htspg.experiments.evaluation import evaluate
+from htspg.experiments.evaluation import MODES
 from htspg.experiments.runfolder import load_run, read_config, seed_dirs
 
 Warn = Callable[[str], None]
@@ -31,8 +31,10 @@ def warn_stderr(message: str) -> None:
 def evaluate_run_dir(
     path: Path, episodes: int, seed: int, warn: Warn = warn_stderr
 ) -> list[dict[str, Any]]:
-    """Evaluate the final policy of every seed folder under ``path`` on fresh episodes; a
-    seed folder that cannot be read is skipped with a ``warn`` line."""
+    """Evaluate the final policy of every seed folder under ``path`` on fresh episodes, the
+    stochastic policy and the deterministic one (its location; keys ``det_*``), each mode on
+    episodes drawn from ``seed`` (the same initial states); a seed folder that cannot be read
+    is skipped with a ``warn`` line."""
     results, skipped = [], []
     for folder in seed_dirs(path):
         try:
@@ -40,17 +42,19 @@ def evaluate_run_dir(
         except HtspgError as exc:
             skipped.append((folder, str(exc)))
             continue
-        rng = [np.random.default_rng(seed)]
-        ev = evaluate(run.task, run.policy, run.theta[None], rng, episodes)
-        results.append(
-            {
-                "run_dir": str(folder),
-                "success_rate": float(ev.success_rate[0]),
-                "mean_return": float(ev.mean_return[0]),
-                "episode_length": float(ev.episode_length[0]),
-                **{f"{k}_rate": float(v[0]) for k, v in ev.events.items()},
-            }
-        )
+        result: dict[str, Any] = {"run_dir": str(folder)}
+        for mode, evaluate in MODES.items():
+            rng = [np.random.default_rng(seed)]
+            ev = evaluate(run.task, run.policy, run.theta[None], rng, episodes)
+            result.update(
+                {
+                    f"{mode}success_rate": float(ev.success_rate[0]),
+                    f"{mode}mean_return": float(ev.mean_return[0]),
+                    f"{mode}episode_length": float(ev.episode_length[0]),
+                    **{f"{mode}{k}_rate": float(v[0]) for k, v in ev.events.items()},
+                }
+            )
+        results.append(result)
     _report_skipped(path, skipped, bool(results), "evaluate", warn)
     return results
 

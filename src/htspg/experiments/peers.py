@@ -53,6 +53,7 @@ from htspg.experiments.config import TrainConfig
 from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import PEERS
 from htspg.experiments.runfolder import (
+    MODE_STREAMS,
     STREAMS,
     RunResult,
     TrainOptions,
@@ -91,14 +92,22 @@ def require_sb3() -> Any:
 
 
 def evaluate_model(
-    model: Any, task: BatchedTask, rng: np.random.Generator, episodes: int
+    model: Any,
+    task: BatchedTask,
+    rng: np.random.Generator,
+    episodes: int,
+    deterministic: bool = False,
 ) -> Evaluation:
-    """Play ``episodes`` fixed-length episodes of ``task`` with the SB3 model's stochastic policy.
+    """Play ``episodes`` fixed-length episodes of ``task`` with the SB3 model's stochastic
+    policy, or with ``deterministic`` its ``predict(obs, deterministic=True)`` action.
 
     Initial states come from ``rng``; the actions are sampled under a torch generator seeded
-    from ``rng`` and restored afterwards. Results are shaped ``[1]`` (one seed), as
+    from ``rng`` and restored afterwards. A model trained on normalized observations
+    (``VecNormalize``, as rl-zoo3's ``normalize: true``) sees them normalized by its training
+    statistics. Results are shaped ``[1]`` (one seed), as
     :func:`~htspg.experiments.evaluation.evaluate` gives them.
     """
+    normalizer = model.get_vec_normalize_env()
     state = task.initial_state(rng, episodes)
     active = np.arange(episodes)
     total_return = np.zeros(episodes)
@@ -108,7 +117,9 @@ def evaluate_model(
         torch.manual_seed(int(rng.integers(2**62)))
         for _ in range(task.max_episode_steps):
             obs = task.observe(state).astype(np.float32)
-            action, _ = model.predict(obs, deterministic=False)
+            if normalizer is not None:
+                obs = normalizer.normalize_obs(obs)
+            action, _ = model.predict(obs, deterministic=deterministic)
             tr = task.step(state, np.asarray(action, np.float64).reshape(len(active), -1))
             total_return[active] += tr.reward
             length[active] += 1
@@ -135,6 +146,17 @@ def evaluate_model(
     )
 
 
+def evaluate_modes(
+    model: Any, task: BatchedTask, rngs: dict[str, np.random.Generator], episodes: int
+) -> dict[str, Evaluation]:
+    """:func:`evaluate_model` in both modes (stochastic ``""``, deterministic ``"det_"``),
+    each on its own stream."""
+    return {
+        mode: evaluate_model(model, task, rngs[mode], episodes, deterministic=mode == "det_")
+        for mode in MODE_STREAMS
+    }
+
+
 @dataclass
 class _Recorder:
     """SB3's per-step callback: evaluates on schedule, writes progress, stops at the budget."""
@@ -142,7 +164,7 @@ class _Recorder:
     model: Any
     config: TrainConfig
     task: BatchedTask
-    rng: np.random.Generator
+    rngs: dict[str, np.random.Generator]  # per evaluation mode (MODES): its periodic stream
     folder: Path
     bar: Any
     started: float
@@ -158,7 +180,7 @@ class _Recorder:
 
     def record(self, steps: int) -> None:
         """Evaluate the current policy and append a progress row at ``steps`` steps."""
-        ev = evaluate_model(self.model, self.task, self.rng, self.config.eval_episodes)
+        ev = evaluate_modes(self.model, self.task, self.rngs, self.config.eval_episodes)
         row: dict[str, Any] = {
             "iteration": self.iteration(),
             "env_steps": steps,
@@ -172,7 +194,7 @@ class _Recorder:
         write_progress(self.folder / "progress.csv", self.rows, progress_columns(self.task, "sb3"))
         self.bar.update(steps - self.reported)
         self.reported = steps
-        self.bar.set_postfix(eval_success=f"{ev.success_rate[0]:.2f}", refresh=False)
+        self.bar.set_postfix(eval_success=f"{ev[''].success_rate[0]:.2f}", refresh=False)
 
     def __call__(self, local_vars: dict[str, Any], global_vars: dict[str, Any]) -> bool:
         """Called by SB3 after every environment step; ``False`` ends training."""
@@ -283,13 +305,14 @@ def _train_seed(
     streams = dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True))
     model, env = make_model(sb3, config, task, seed)
     _write_config(folder, config, task, model, seed, sb3.__version__)
-    eval_rng = np.random.Generator(np.random.PCG64(streams["eval"]))
-    recorder = _Recorder(model, config, task, eval_rng, folder, bar, started)
+    generators = {name: np.random.Generator(np.random.PCG64(s)) for name, s in streams.items()}
+    periodic = {mode: generators[names[0]] for mode, names in MODE_STREAMS.items()}
+    recorder = _Recorder(model, config, task, periodic, folder, bar, started)
     recorder.record(0)
     model.learn(total_timesteps=config.max_env_steps, callback=recorder, progress_bar=False)
     env.close()
-    final_rng = np.random.Generator(np.random.PCG64(streams["final"]))
-    final = evaluate_model(model, task, final_rng, config.final_eval_episodes)
+    finals = {mode: generators[names[1]] for mode, names in MODE_STREAMS.items()}
+    final = evaluate_modes(model, task, finals, config.final_eval_episodes)
     model.save(folder / "model.zip")
     summary = final_summary(
         task,
@@ -353,6 +376,7 @@ __all__ = [
     "PPO_ENVS",
     "SB3_CLASSES",
     "evaluate_model",
+    "evaluate_modes",
     "make_model",
     "require_sb3",
     "train_peer",

@@ -43,16 +43,28 @@ from htspg.params import params_of
 from htspg.policies import Policy
 
 #: each seed's random streams, spawned in this order from ``SeedSequence(seed)``: the initial
-#: parameters, training, the periodic evaluations, the final evaluation (every trainer draws
-#: its evaluation episodes from the same streams, so their success measures agree)
-STREAMS = ("init", "train", "eval", "final")
+#: parameters, training, the periodic evaluations, the final evaluation, then the periodic and
+#: final evaluations of the deterministic policy (every trainer draws its evaluation episodes
+#: from the same streams, so their success measures agree; a stream added at the end leaves
+#: the others' draws as they were)
+STREAMS = ("init", "train", "eval", "final", "eval_det", "final_det")
+#: the streams of each evaluation mode (:data:`htspg.experiments.evaluation.MODES`):
+#: periodic, final
+MODE_STREAMS = {"": ("eval", "final"), "det_": ("eval_det", "final_det")}
 #: ``config.json`` keys that describe the run folder rather than configure the run
 RECORD_KEYS = ("seed", "task", "num_params", "htspg_version")
 #: keys of the flat config.json written before the nested parameters (htspg 0.1), renamed
 OLD_NAMES = {"demos": "demonstrations"}
 #: progress columns a Stable-Baselines3 peer has no value for: SB3 reports no per-iteration
 #: success, event rates or gradient norms, and peers' progress files keep no episode length
-NOT_FOR_PEERS = ("success_rate", "eval_episode_length", "estimate_norm", "grad_norm", "theta_norm")
+NOT_FOR_PEERS = (
+    "success_rate",
+    "eval_episode_length",
+    "eval_det_episode_length",
+    "estimate_norm",
+    "grad_norm",
+    "theta_norm",
+)
 
 
 def run_dir(out: Path | str, env: str, algo: str, policy: str, seed: int, tag: str = "") -> Path:
@@ -237,6 +249,7 @@ def progress_columns(task: BatchedTask, trainer: str = "native") -> list[str]:
         "eval_success_rate",
         *[f"eval_{c}" for c in others],
         "eval_episode_length",
+        *[f"eval_det_{c}" for c in ("mean_return", "success_rate", *others, "episode_length")],
         "estimate_norm",
         "grad_norm",
         "theta_norm",
@@ -247,34 +260,47 @@ def progress_columns(task: BatchedTask, trainer: str = "native") -> list[str]:
     return [c for c in columns if c not in NOT_FOR_PEERS and c not in others]
 
 
-def eval_columns(task: BatchedTask, ev: Evaluation, i: int) -> dict[str, float]:
-    """The ``eval_*`` cells of seed ``i`` of an evaluation."""
+def mode_cells(task: BatchedTask, ev: Evaluation, i: int, prefix: str) -> dict[str, float]:
+    """Seed ``i``'s results of one evaluation mode as cells named ``<prefix>mean_return``,
+    ``<prefix>success_rate``, ``<prefix><event>_rate``, ``<prefix>episode_length``."""
     row = {
-        "eval_mean_return": float(ev.mean_return[i]),
-        "eval_success_rate": float(ev.success_rate[i]),
-        "eval_episode_length": float(ev.episode_length[i]),
+        f"{prefix}mean_return": float(ev.mean_return[i]),
+        f"{prefix}success_rate": float(ev.success_rate[i]),
+        f"{prefix}episode_length": float(ev.episode_length[i]),
     }
     for name, values in ev.events.items():
         if name != task.success_event:
-            row[f"eval_{name}_rate"] = float(values[i])
+            row[f"{prefix}{name}_rate"] = float(values[i])
+    return row
+
+
+def eval_columns(task: BatchedTask, evs: dict[str, Evaluation], i: int) -> dict[str, float]:
+    """The ``eval_*`` (stochastic) and ``eval_det_*`` (deterministic) cells of seed ``i`` of
+    an evaluation in every mode (keyed by mode prefix, ``""`` and ``"det_"``)."""
+    row: dict[str, float] = {}
+    for mode, ev in evs.items():
+        row.update(mode_cells(task, ev, i, f"eval_{mode}"))
     return row
 
 
 def final_summary(
-    task: BatchedTask, final: Evaluation, i: int, episodes: int, **counters: Any
+    task: BatchedTask, finals: dict[str, Evaluation], i: int, episodes: int, **counters: Any
 ) -> dict[str, Any]:
-    """``summary.json`` of seed ``i`` of the final evaluation; ``counters`` are the seed,
-    iterations, env_steps, trajectories, wall_s and (for htspg's own runs) theta."""
+    """``summary.json`` of seed ``i`` of the final evaluation in every mode (``final_*``,
+    ``final_det_*``); ``counters`` are the seed, iterations, env_steps, trajectories, wall_s
+    and (for htspg's own runs) theta."""
+    cells: dict[str, Any] = {}
+    for mode, ev in finals.items():
+        p = f"final_{mode}"
+        cells[f"{p}success_rate"] = float(ev.success_rate[i])
+        cells[f"{p}mean_return"] = float(ev.mean_return[i])
+        for name, values in ev.events.items():
+            if name != task.success_event:
+                cells[f"{p}{name}_rate"] = float(values[i])
+        cells[f"{p}episode_length"] = float(ev.episode_length[i])
     return {
         "seed": counters.pop("seed"),
-        "final_success_rate": float(final.success_rate[i]),
-        "final_mean_return": float(final.mean_return[i]),
-        **{
-            f"final_{name}_rate": float(v[i])
-            for name, v in final.events.items()
-            if name != task.success_event
-        },
-        "final_episode_length": float(final.episode_length[i]),
+        **cells,
         "final_eval_episodes": episodes,
         **counters,
     }
@@ -380,6 +406,7 @@ class Trainer(Protocol):
 
 __all__ = [
     "FinishedRun",
+    "MODE_STREAMS",
     "RunResult",
     "STREAMS",
     "TrainOptions",
@@ -394,6 +421,7 @@ __all__ = [
     "finished_summary",
     "load_run",
     "locked",
+    "mode_cells",
     "progress_bar",
     "progress_columns",
     "read_config",

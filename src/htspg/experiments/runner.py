@@ -26,8 +26,9 @@ from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments import stopping
 from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
-from htspg.experiments.evaluation import evaluate
+from htspg.experiments.evaluation import evaluate_modes
 from htspg.experiments.runfolder import (
+    MODE_STREAMS,
     STREAMS,
     RunResult,
     TrainOptions,
@@ -129,8 +130,10 @@ class SeedRun:
             return cls._start(config, comp, seed, folder, streams)
         arrays, meta = load_checkpoint(ckpt)
         _check_resumable(config, ckpt, meta)
+        # a checkpoint written before a stream was added has no state for it: it starts afresh
         rngs = {
-            name: _generator(meta["rng"][name], s) for name, s in zip(STREAMS, streams, strict=True)
+            name: _generator(meta["rng"].get(name), s)
+            for name, s in zip(STREAMS, streams, strict=True)
         }
         run = cls(
             seed,
@@ -407,8 +410,8 @@ class GroupRun:
     def _evaluate_start(self) -> None:
         """Iteration 0's row: the initial policy's evaluation."""
         task, theta = self.comp.task, self.state["theta"]
-        rngs = [r.rngs["eval"] for r in self.members]
-        ev = evaluate(task, self.comp.policy, theta, rngs, self.config.eval_episodes)
+        rngs = mode_rngs(self.members, periodic=True)
+        ev = evaluate_modes(task, self.comp.policy, theta, rngs, self.config.eval_episodes)
         for i, run in enumerate(self.members):
             run.rows = [
                 {
@@ -435,16 +438,16 @@ class GroupRun:
         evaluated = np.flatnonzero(done | due)
         if not evaluated.size:
             return
-        ev = evaluate(
+        ev = evaluate_modes(
             self.comp.task,
             self.comp.policy,
             self.state["theta"][evaluated],
-            [members[i].rngs["eval"] for i in evaluated],
+            mode_rngs([members[i] for i in evaluated], periodic=True),
             config.eval_episodes,
         )
         for j, i in enumerate(evaluated):
             members[i].rows[-1].update(eval_columns(self.comp.task, ev, j))
-        self.bar.set_postfix(eval_success=f"{ev.success_rate.mean():.2f}", refresh=False)
+        self.bar.set_postfix(eval_success=f"{ev[''].success_rate.mean():.2f}", refresh=False)
 
     def _advance_bar(self, stats: Any) -> None:
         budget = self.config.max_env_steps
@@ -482,6 +485,14 @@ class GroupRun:
             self.last_save = time.perf_counter()
 
 
+def mode_rngs(runs: list[SeedRun], periodic: bool) -> dict[str, list[np.random.Generator]]:
+    """Each evaluation mode's generators of ``runs``: the periodic streams themselves, or
+    copies of the final ones."""
+    if periodic:
+        return {m: [r.rngs[s[0]] for r in runs] for m, s in MODE_STREAMS.items()}
+    return {m: [copy.deepcopy(r.rngs[s[1]]) for r in runs] for m, s in MODE_STREAMS.items()}
+
+
 def finalize(
     config: TrainConfig, comp: Components, runs: list[SeedRun], columns: list[str]
 ) -> None:
@@ -490,8 +501,8 @@ def finalize(
     theta = np.stack([r.state["theta"] for r in runs])
     # Copies: the checkpoint keeps the final stream unused, so a run extended to a larger
     # budget evaluates its final policy on the same episodes an uninterrupted run would.
-    final_rngs = [copy.deepcopy(r.rngs["final"]) for r in runs]
-    final = evaluate(task, comp.policy, theta, final_rngs, config.final_eval_episodes)
+    final_rngs = mode_rngs(runs, periodic=False)
+    final = evaluate_modes(task, comp.policy, theta, final_rngs, config.final_eval_episodes)
     for i, run in enumerate(runs):
         run.summary = final_summary(
             task,
@@ -509,4 +520,13 @@ def finalize(
         write_json(run.folder / "summary.json", run.summary)
 
 
-__all__ = ["Components", "GroupRun", "SeedRun", "build", "finalize", "load_demonstrations", "train"]
+__all__ = [
+    "Components",
+    "GroupRun",
+    "SeedRun",
+    "build",
+    "finalize",
+    "load_demonstrations",
+    "mode_rngs",
+    "train",
+]
