@@ -57,7 +57,10 @@ def test_actions_beyond_the_bounds_act_and_cost_as_clipped() -> None:
     _compare(4, bound=3.0)
     task = GymMountainCar()
     state = np.array([[-0.5, 0.01], [-0.5, 0.01]])
-    big, clipped = task.step(state, np.array([[1e3], [1.0]])), task.step(state, np.array([[1.0]] * 2))
+    big, clipped = (
+        task.step(state, np.array([[1e3], [1.0]])),
+        task.step(state, np.array([[1.0]] * 2)),
+    )
     np.testing.assert_array_equal(big.reward, clipped.reward)
     assert big.reward[0] == pytest.approx(-0.1)
 

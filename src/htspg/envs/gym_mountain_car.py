@@ -13,9 +13,9 @@ next state to float32), so that both forms see the same positions at the goal.
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass
+
+import numpy as np
 
 from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
 
@@ -46,9 +46,10 @@ class GymMountainCar(BatchedTask):
     """State (position, velocity), observed as is; the action is a force in [-1, 1].
 
     ``v' = clip(v + 0.0015 a − 0.0025 cos 3x, ±0.07)``, ``x' = clip(x + v', −1.2, 0.6)`` (the
-    velocity zeroed at the left wall); done with 100 once ``x' ≥ 0.45`` and ``v' ≥ goal_velocity`` (0); every
-    step pays ``−0.1 a²`` on the clipped action. Episodes start at ``x ~ U(−0.6, −0.4)``,
-    ``v = 0``, and last at most 999 steps, as Gymnasium's ``MountainCarContinuous-v0``.
+    velocity zeroed at the left wall); done with 100 once ``x' ≥ 0.45`` and
+    ``v' ≥ goal_velocity`` (0); every step pays ``−0.1 a²`` on the clipped action.
+    Episodes start at ``x ~ U(−0.6, −0.4)``, ``v = 0``, and last at most
+    999 steps, as in Gymnasium's ``MountainCarContinuous-v0``.
     """
 
     name = "mcc"
