@@ -82,3 +82,34 @@ def test_results_table_has_a_column_per_trap_that_some_curve_has() -> None:
     assert "| 1.00 [1.00, 1.00] | – |" in x_row
     assert "| 0.50 [0.50, 0.50] | 0.25 [0.25, 0.25] |" in t_row
     assert "trapped" not in results_table(panels)  # no traps given: no column
+
+
+def test_deterministic_curves_are_dashed_and_tabled(tmp_path: Path) -> None:
+    """Curves with deterministic evaluations get a dashed line of the same colour, and the
+    table gets the deterministic columns; curves without them get neither."""
+    import matplotlib.pyplot as plt
+
+    plain = _curves("plain", 0.5)
+    det = {"final_det_success_rate": 1.0, "final_det_mean_return": 2.0}
+    with_det = SeedCurves(
+        "both", plain.steps, plain.success, plain.returns,
+        [{**s, **det} for s in plain.summaries],
+        plain.raw, det_success=plain.success / 2, det_returns=plain.returns / 2,
+    )  # fmt: skip
+    drawn: list = []
+    original = plt.Axes.plot
+
+    def spy(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        drawn.append(kwargs.get("ls", "-"))
+        return original(self, *args, **kwargs)
+
+    plt.Axes.plot = spy  # type: ignore[method-assign]
+    try:
+        plot_learning_curves([Panel("p", [plain, with_det])], tmp_path / "f.png")
+    finally:
+        plt.Axes.plot = original  # type: ignore[method-assign]
+    assert drawn.count("--") == 2 and drawn.count("-") == 4  # success and return rows
+    table = results_table([Panel("p", [plain, with_det])])
+    assert "final success rate, deterministic [95% CI]" in table
+    assert "| 1.00 [1.00, 1.00] | 2.0 [2.0, 2.0] |" in table
+    assert table.count("| – ") == 2  # the plain curve lacks both deterministic cells

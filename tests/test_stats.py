@@ -17,6 +17,7 @@ from htspg.stats import (
     iqm,
     late_fluctuation,
     mean_interval,
+    probability_of_improvement,
     proportion_ci,
     seed_fraction,
     steps_to_threshold,
@@ -130,3 +131,21 @@ def test_stats_and_plots_sit_below_the_experiments() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_probability_of_improvement_counts_pairs_with_ties_as_halves() -> None:
+    """U / (n·m) is the share of pairs (x, y) with x > y, a tie counting ½ (brute force); the
+    bootstrap interval holds it; identical samples give 0.5 with a collapsed interval."""
+    rng = np.random.default_rng(0)
+    x, y = rng.integers(0, 4, 10).astype(float), rng.integers(0, 3, 8).astype(float)
+    pairs = [(a > b) + 0.5 * (a == b) for a in x for b in y]
+    result = probability_of_improvement(x, y)
+    assert result["probability"] == pytest.approx(np.mean(pairs))
+    lo, hi = result["ci95"]
+    assert 0.0 <= lo <= result["probability"] <= hi <= 1.0 and lo < hi
+    assert (result["n"], result["m"]) == (10, 8)
+    same = probability_of_improvement([0.0] * 10, [0.0] * 10)
+    assert same["probability"] == 0.5 and same["ci95"] == [0.5, 0.5]
+    assert probability_of_improvement([1.0] * 10, [0.0] * 10)["ci95"] == [1.0, 1.0]
+    with pytest.raises(ValueError, match="at least one value"):
+        probability_of_improvement([], [1.0])

@@ -95,6 +95,45 @@ def seed_fraction(values: ArrayLike, at_least: float = 0.5) -> dict[str, Any]:
     }
 
 
+def probability_of_improvement(
+    x: ArrayLike,
+    y: ArrayLike,
+    confidence: float = 0.95,
+    seed: int = 0,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+) -> dict[str, Any]:
+    """P(X > Y) + ½ P(X = Y) for a run X of one configuration and a run Y of another (rliable's
+    probability of improvement): the Mann–Whitney U of ``x`` over ``n·m``, with a
+    percentile-bootstrap interval that resamples the seeds of each sample independently.
+
+    0.5: neither is better; 1: every seed of ``x`` beats every seed of ``y``. Where every value
+    of both samples is the same the interval collapses to the point.
+    """
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) < 1 or len(y) < 1:
+        raise ValueError("probability_of_improvement needs at least one value in each sample")
+
+    def score(a: Array, b: Array, axis: int = -1) -> Array:
+        u = scipy.stats.mannwhitneyu(a, b, axis=axis, method="asymptotic").statistic
+        return u / (a.shape[axis] * b.shape[axis])
+
+    point = float(score(x, y))
+    if np.all(np.concatenate([x, y]) == x[0]) or min(len(x), len(y)) < 2:
+        return {"probability": point, "ci95": [point, point], "n": len(x), "m": len(y)}
+    res = scipy.stats.bootstrap(
+        (x, y),
+        score,
+        paired=False,
+        vectorized=True,
+        confidence_level=confidence,
+        n_resamples=resamples,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    )
+    interval = [float(res.confidence_interval.low), float(res.confidence_interval.high)]
+    return {"probability": point, "ci95": interval, "n": len(x), "m": len(y)}
+
+
 def cluster_interval(
     groups: Sequence[ArrayLike], seed: int = 0, resamples: int = BOOTSTRAP_RESAMPLES
 ) -> dict[str, Any]:

@@ -106,3 +106,24 @@ def test_a_table_without_evaluations_is_an_error(config_dir: Path) -> None:
     )
     with pytest.raises(HtspgError, match="has no row with eval_success_rate"):
         load_curves(config_dir)
+
+
+def test_deterministic_evaluations_are_put_on_the_grid_where_every_seed_has_them(
+    tmp_path: Path,
+) -> None:
+    columns = ["iteration", "env_steps", "eval_success_rate", "eval_mean_return",
+               "eval_det_success_rate", "eval_det_mean_return"]  # fmt: skip
+    d = tmp_path / "mcc" / "rpg-cauchy"
+    for seed in range(2):
+        rows = [
+            {"iteration": k, "env_steps": 10.0 * k, "eval_success_rate": 0.1 * k,
+             "eval_mean_return": k, "eval_det_success_rate": 0.2 * k,
+             "eval_det_mean_return": 2.0 * k}
+            for k in range(3)
+        ]  # fmt: skip
+        write_progress(d / f"seed_{seed}" / "progress.csv", rows, columns)
+    curves = load_curves(d, grid_points=3)
+    np.testing.assert_allclose(curves.det_success, [[0.0, 0.2, 0.4]] * 2)
+    np.testing.assert_allclose(curves.det_returns, [[0.0, 2.0, 4.0]] * 2)
+    write_progress(d / "seed_1" / "progress.csv", rows, columns[:4])  # an older seed: none
+    assert load_curves(d, grid_points=3).det_success is None

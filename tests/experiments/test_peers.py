@@ -252,3 +252,51 @@ def test_heavy_tailed_ppo_run_writes_its_family_and_evaluates_on_crossings(tmp_p
     assert loaded.policy.family.name == "cauchy"
     # a second call reuses the finished seed
     assert train(config, tmp_path, progress=False).summaries[0] == summary
+
+
+def test_a_peer_run_evaluates_both_modes_with_sacs_net_arch(tmp_path: Path) -> None:
+    """Every row has the deterministic policy's cells beside the stochastic one's, the
+    summary its final_det_* keys; SAC's networks are ``net_arch``."""
+    config = make_config(
+        "pmc", "sb3-sac", "cauchy", seeds=(0,), net_arch=(16, 16), **_tiny(120, 60)
+    )
+    summary = train(config, tmp_path, progress=False).summaries[0]
+    folder = tmp_path / "pmc" / "sb3-sac-cauchy" / "seed_0"
+    with open(folder / "progress.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for column in ("eval_det_success_rate", "eval_det_mean_return", "eval_det_near_goal_rate"):
+        assert all(r[column] != "" for r in rows)
+    assert {"final_det_success_rate", "final_det_mean_return"} <= set(summary)
+    actor = json.loads((folder / "sb3.json").read_text())["policy_architecture"]
+    assert "out_features=16" in actor and "out_features=256" not in actor
+
+
+def test_deterministic_evaluation_of_a_model_is_its_predicted_mode() -> None:
+    """``deterministic`` plays ``predict(obs, deterministic=True)``: with a huge scale the
+    stochastic returns move, the deterministic ones do not."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    task = make_task("pmc")
+    model = PPO("MlpPolicy", gym.make(ENV_IDS["pmc"]), seed=0, device="cpu")
+    det = [peers.evaluate_model(model, task, np.random.default_rng(s), 3, True) for s in (1, 2)]
+    assert det[0].mean_return == det[1].mean_return  # one start state: the same episodes
+    stochastic = peers.evaluate_model(model, task, np.random.default_rng(1), 3)
+    assert stochastic.mean_return != det[0].mean_return
+
+
+def test_mcc_peers_train_on_gymnasiums_own_environment() -> None:
+    """The batched MountainCarContinuous evaluates; SB3 trains on Gymnasium's own env."""
+    sb3 = peers.require_sb3()
+    task = make_task("mcc")
+    assert peers.train_env_id(task) == "MountainCarContinuous-v0"
+    assert peers.train_env_id(make_task("pmc")) == ENV_IDS["pmc"]
+    config = make_config("mcc", "sb3-ppo", "cauchy", max_env_steps=8)
+    model, env = peers.make_model(sb3, config, task, 0)
+    assert env.envs[0].spec.id == "MountainCarContinuous-v0"
+    env.close()
+
+
+def test_zoo_needs_the_gaussian_policy() -> None:
+    with pytest.raises(HtspgError, match="Gaussian policy"):
+        make_config("mcc", "sb3-ppo", "cauchy", zoo=True, max_env_steps=8)

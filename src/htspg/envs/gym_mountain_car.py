@@ -68,6 +68,8 @@ class GymMountainCar(BatchedTask):
     title = "MountainCarContinuous-v0"
     success_label = "success rate (flag reached)"
     budget = 100_000
+    #: the environment the SB3 peers train on: Gymnasium's own, exactly as it ships
+    train_env_id = GYMNASIUM_ID
     config_extras = {"dynamics": f"Gymnasium {GYMNASIUM_ID}, actions clipped to [-1, 1]"}
     defaults = {"sigma": 0.5, "batch_size": 4, "location": "mlp", "lr": 1e-4}
 

@@ -16,19 +16,22 @@ from htspg.envs import TASKS
 from htspg.experiments.config import defaults_for
 from htspg.experiments.figures import Entry, Figure
 from htspg.experiments.learners import PEERS
-from htspg.experiments.tuned_values import budget_values, load_tuned
+from htspg.experiments.tuned_values import ITERATION_CAP, budget_values, load_tuned
 
 TUNING_SEEDS = tuple(range(100, 105))
 REPORT_SEEDS = tuple(range(10))
 #: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
 #: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
-FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1}
+FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "beyond-paper": 0.05}
 #: the SB3 PPO policies of ``peers-heavy-tailed``: SB3's own Gaussian, and two htspg families
 PPO_FAMILIES = {
     "gaussian": "PPO (SB3, Gaussian)",
     "cauchy": "PPO (htspg.sb3, Cauchy)",
     "student-t": "PPO (htspg.sb3, Student-t ν=2)",
 }
+#: figures tuned with their full step budget, not a quarter of it (``beyond-paper``'s are
+#: small already)
+FULL_BUDGET_TUNING = ("beyond-paper",)
 #: ``hopper-snapshots`` trains for a number of iterations (the paper's 400), not steps
 SNAPSHOT_ITERATIONS = 400
 SNAPSHOT_QUICK_ITERATIONS = 40
@@ -54,6 +57,82 @@ def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, 
     for every entry of a panel), an iteration cap it never reaches, evaluations spaced by
     steps."""
     return budget_values(TASKS[env], quick_factor(env, figure_name) if quick else 1.0)
+
+
+#: ``beyond-paper``'s step budgets per seed: per task, one for PPO and the paper's methods
+#: (one panel), one for SAC (SB3's SAC steps ~10x slower than its PPO here: 171 steps/s with
+#: 64-64 networks), chosen so that the full figure fits in about 3 hours of 2 cores
+BEYOND_BUDGETS = {
+    "mcc": {"ppo": 100_000, "sac": 30_000},
+    "pendulum": {"ppo": 100_000, "sac": 20_000},
+    "pmc": {"ppo": 100_000, "sac": 20_000},
+}
+#: ``beyond-paper``'s evaluations per run (fewer than the paper's figures' 40: an
+#: evaluation of MountainCarContinuous plays 999-step episodes, in both modes)
+BEYOND_EVALUATIONS = 20
+#: the SAC policies of ``beyond-paper``: SB3's Gaussian and two squashed htspg families
+SAC_FAMILIES = {
+    "gaussian": "SAC (SB3, Gaussian)",
+    "student-t": "SAC (htspg.sb3, squashed Student-t ν=2)",
+    "cauchy": "SAC (htspg.sb3, squashed Cauchy)",
+}
+#: SAC's networks in ``beyond-paper``: 64-64 (rl-zoo3's for MountainCarContinuous), not SB3's
+#: 256-256, for speed (171 env-steps/s here instead of 77)
+BEYOND_SAC = {"net_arch": (64, 64)}
+
+
+#: ``beyond-paper``'s comparisons (X, Y): each heavy-tailed policy against the Gaussian one of
+#: the same learner, and HT-SPG against RPG (both Cauchy), on every task
+BEYOND_PAIRS = tuple(
+    (f"{env}/{x}", f"{env}/{y}")
+    for env in BEYOND_BUDGETS
+    for x, y in (
+        ("sb3-ppo-cauchy", "sb3-ppo-gaussian"),
+        ("sb3-ppo-student-t", "sb3-ppo-gaussian"),
+        ("sb3-sac-student-t", "sb3-sac-gaussian"),
+        ("sb3-sac-cauchy", "sb3-sac-gaussian"),
+        ("htspg-cauchy", "rpg-cauchy"),
+    )
+)
+
+
+def beyond_budget(entry: Entry, quick: bool) -> dict[str, Any]:
+    """An entry's step budget in ``beyond-paper`` (its task's, for SAC or for the rest), an
+    iteration cap it never reaches, :data:`BEYOND_EVALUATIONS` evaluations spaced by steps."""
+    kind = "sac" if entry.algo == "sb3-sac" else "ppo"
+    factor = FIGURE_QUICK_FACTORS["beyond-paper"] if quick else 1.0
+    steps = int(BEYOND_BUDGETS[entry.env][kind] * factor)
+    return {
+        "max_env_steps": steps,
+        "iterations": ITERATION_CAP,
+        "eval_every_steps": steps // BEYOND_EVALUATIONS,
+    }
+
+
+def _beyond_entries() -> list[Entry]:
+    """Per task: SB3 PPO (Gaussian, Cauchy, Student-t) with HT-SPG and RPG (Cauchy) in one
+    panel, SB3 SAC (Gaussian, squashed Student-t and Cauchy, 64-64) in another; on
+    MountainCarContinuous also rl-zoo3's tuned PPO (gSDE) and SAC as anchors."""
+    entries = []
+    for env in BEYOND_BUDGETS:
+        title = TASKS[env].title
+        ppo = f"{title}: PPO, HT-SPG, RPG"
+        sac = f"{title}: SAC (64-64)"
+        for family, label in PPO_FAMILIES.items():
+            entries.append(Entry(env, "sb3-ppo", family, label=label, panel=ppo))
+        if env == "mcc":
+            zoo = {"zoo": True, "tag": "zoo"}
+            entries.append(Entry(env, "sb3-ppo", "gaussian", zoo, "PPO (rl-zoo3 tuned, gSDE)", ppo))
+        entries.append(Entry(env, "htspg", "cauchy", panel=ppo))
+        entries.append(Entry(env, "rpg", "cauchy", panel=ppo))
+        for family, label in SAC_FAMILIES.items():
+            entries.append(Entry(env, "sb3-sac", family, dict(BEYOND_SAC), label, sac))
+        if env == "mcc":
+            entries.append(
+                Entry(env, "sb3-sac", "gaussian", {"zoo": True, "tag": "zoo"},
+                      "SAC (rl-zoo3 tuned, gSDE, 64-64)", sac)
+            )  # fmt: skip
+    return entries
 
 
 def entry_key(entry: Entry) -> str:
@@ -218,6 +297,15 @@ def _base_figures() -> dict[str, Figure]:
             tuple(_snapshot_entries()),
             seeds=tuple(range(5)),
         ),
+        "beyond-paper": Figure(
+            "beyond-paper",
+            "Beyond the paper's toys: heavy-tailed PPO and SAC (SB3 defaults) vs their "
+            "Gaussian policies on Gymnasium's MountainCarContinuous-v0, Sparse Pendulum and "
+            "Pathological Mountain Car, with HT-SPG and RPG (Cauchy) and rl-zoo3's tuned PPO "
+            "and SAC",
+            tuple(_beyond_entries()),
+            comparisons=BEYOND_PAIRS,
+        ),
         "peers-heavy-tailed": Figure(
             "peers-heavy-tailed",
             "Heavy tails for a strong peer: SB3 PPO with its Gaussian policy vs htspg's Cauchy "
@@ -304,6 +392,8 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     entries = []
     for e in fig.entries:
         overrides = {**e.overrides, **budget_overrides(e.env, quick, name)}
+        if name == "beyond-paper":
+            overrides = {**e.overrides, **beyond_budget(e, quick)}
         if name == "headline":
             overrides = dict(e.overrides)  # the headline figure runs the plain defaults
         if name == "hopper-snapshots":
@@ -313,7 +403,7 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     suffix = ""
     if quick and name != "headline":
         factor = quick_factor(fig.entries[0].env, name)
-        share = {0.25: "a quarter", 0.1: "a tenth"}.get(factor, f"{factor:g}")
+        share = {0.25: "a quarter", 0.1: "a tenth", 0.05: "a twentieth"}.get(factor, f"{factor:g}")
         suffix = f" (quick: {share} of the step budget)"
     if quick and name == "hopper-snapshots":
         suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"

@@ -12,6 +12,7 @@ import numpy as np
 
 from htspg.envs import TASKS
 from htspg.errors import HtspgError
+from htspg.experiments.comparisons import Compared, comparison_tables
 from htspg.experiments.config import TrainConfig, make_config
 from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.executors import Executor, InProcessExecutor
@@ -50,6 +51,9 @@ class Figure:
     entries: tuple[Entry, ...]
     seeds: tuple[int, ...] = tuple(range(10))
     threshold: float = 0.9
+    #: pairs of entry keys ``<env>/<algo>-<policy>[-<tag>]`` (X, Y) whose probability of
+    #: improvement P(X > Y) the figure's table adds (:mod:`htspg.experiments.comparisons`)
+    comparisons: tuple[tuple[str, str], ...] = ()
 
 
 def figure_jobs(
@@ -157,6 +161,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     # per task declaring evaluation metrics (Sparse Hopper): label → configuration folder
     metric_folders: dict[str, dict[str, Path]] = {}
     traps: dict[str, str] = {}  # summary key → table heading, of the tasks' traps
+    compared: list[Compared] = []
     results: dict[str, Any] = {
         "figure": figure.name,
         "description": figure.description,
@@ -168,6 +173,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         curves = load_curves(folder, entry.display())
         panel = entry.panel or config.env
         panels.setdefault(panel, []).append(curves)
+        key = folder.relative_to(out / "runs").as_posix()
+        compared.append(Compared(key, TASKS[panel].title if panel in TASKS else panel, curves))
         panel_envs[panel] = config.env
         task = TASKS[config.env]
         if task.metrics:
@@ -180,10 +187,16 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         )
     figure_panels = [task_panel(p, panel_envs[p], curves) for p, curves in panels.items()]
     plot_learning_curves(figure_panels, out / f"{figure.name}.png")
+    body = results_table(figure_panels, figure.threshold, traps)
+    if figure.comparisons:
+        text, results["comparisons"] = comparison_tables(
+            compared, figure.comparisons, figure.threshold
+        )
+        body += "\n" + text
     write_table(
         out / f"{figure.name}.md",
         figure.description,
-        results_table(figure_panels, figure.threshold, traps),
+        body,
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
         "policy (the deterministic columns: of its location, the noise set to zero; SB3: "
         "predict(deterministic=True)); means over seeds with 95% percentile-bootstrap "

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 from htspg.algorithms import ALGORITHMS
 from htspg.errors import HtspgError, choice_error
+from htspg.params import check_layers
 
 if TYPE_CHECKING:
     from htspg.experiments.config import TrainConfig
@@ -22,26 +23,52 @@ if TYPE_CHECKING:
 class SB3PPO:
     """Stable-Baselines3's PPO with its default hyperparameters: SB3's ``MlpPolicy`` for the
     Gaussian, :class:`htspg.sb3.HeavyTailedPolicy` for every other family, 2048-step rollouts
-    spread over 8 environment copies."""
+    spread over 8 environment copies; or, with ``zoo``, rl-zoo3's tuned hyperparameters."""
+
+    zoo: bool = False
+    """train with rl-zoo3's tuned hyperparameters for the task's Gymnasium id, read from
+    rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-ppo"
 
     def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget."""
+        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy."""
         _check_budget(config)
+        _check_zoo(self.zoo, config)
 
 
 @dataclass
 class SB3SAC:
     """Stable-Baselines3's SAC with its default hyperparameters: SB3's tanh-squashed Gaussian
     ``MlpPolicy`` for the Gaussian, :class:`htspg.sb3.HeavyTailedSACPolicy` (the family squashed
-    by tanh) for every other family, one environment copy."""
+    by tanh) for every other family, one environment copy; or, with ``zoo``, rl-zoo3's tuned
+    hyperparameters."""
+
+    net_arch: tuple[int, ...] = (256, 256)
+    """hidden layers of SAC's actor and of each critic (SB3's default 256,256; rl-zoo3 uses
+    64,64 for MountainCarContinuous)"""
+    zoo: bool = False
+    """train with rl-zoo3's tuned hyperparameters for the task's Gymnasium id, read from
+    rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only; its
+    net_arch replaces this one)"""
 
     name: ClassVar[str] = "sb3-sac"
 
+    def __post_init__(self) -> None:
+        check_layers("net_arch", self.net_arch)
+
     def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget."""
+        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy."""
         _check_budget(config)
+        _check_zoo(self.zoo, config)
+
+
+def _check_zoo(zoo: bool, config: TrainConfig) -> None:
+    if zoo and config.policy != "gaussian":
+        raise HtspgError(
+            f"zoo: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy, not "
+            f"{config.policy}; use --policy gaussian"
+        )
 
 
 def _check_budget(config: TrainConfig) -> None:

@@ -270,12 +270,19 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
     its policy is SB3's ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedPolicy`
     of the config's family (and shape parameter) otherwise. ``sb3-sac`` steps one copy, with
     SB3's SAC ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedSACPolicy` (the
-    family squashed by tanh, SB3's SAC networks) otherwise.
+    family squashed by tanh, SB3's SAC networks) otherwise, its networks ``net_arch``. With
+    ``zoo``, both take rl-zoo3's tuned settings for the environment instead
+    (:mod:`htspg.experiments.zoo`). The environment is the task's Gymnasium face, or the
+    Gymnasium environment the task names as ``train_env_id`` (``mcc``: Gymnasium's own
+    ``MountainCarContinuous-v0``).
     """
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
-    env_id = ENV_IDS[task.name]
+    env_id = train_env_id(task)
+    learner = config.learner()
+    if learner.zoo:
+        return _zoo_model(sb3, config, env_id, seed)
     policy: Any = "MlpPolicy"
     kwargs: dict[str, Any] = {}
     if config.policy != "gaussian":
@@ -287,6 +294,7 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
             "family_kwargs": dict(config.family_params),
         }
     if config.algo == "sb3-sac":
+        kwargs.setdefault("policy_kwargs", {})["net_arch"] = list(learner.net_arch)
         env = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed)
         return sb3.SAC(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
     env = make_vec_env(lambda: gym.make(env_id), n_envs=PPO_ENVS, seed=seed)
@@ -294,6 +302,29 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
         policy, env, n_steps=PPO_ROLLOUT // PPO_ENVS, seed=seed, device="cpu", verbose=0, **kwargs
     )
     return model, env
+
+
+def train_env_id(task: BatchedTask) -> str:
+    """The Gymnasium id a peer trains on: the task's ``train_env_id`` if it names one (a
+    Gymnasium environment it batches), else its own face's."""
+    return str(getattr(task, "train_env_id", "") or ENV_IDS[task.name])
+
+
+def _zoo_model(sb3: Any, config: TrainConfig, env_id: str, seed: int) -> tuple[Any, Any]:
+    """A peer with rl-zoo3's tuned settings for ``env_id``: its SB3 arguments, its number of
+    environment copies and, if it normalizes, a ``VecNormalize`` around them."""
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from htspg.experiments.zoo import zoo_settings
+
+    zoo = zoo_settings(config.algo, env_id)
+    env = make_vec_env(lambda: gym.make(env_id), n_envs=zoo.n_envs, seed=seed)
+    if zoo.normalize is not None:
+        env = VecNormalize(env, **zoo.normalize)
+    cls = sb3.SAC if config.algo == "sb3-sac" else sb3.PPO
+    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **zoo.kwargs), env
 
 
 def _train_seed(
@@ -356,8 +387,17 @@ def _write_config(
             "train_freq",
             "gradient_steps",
             "target_update_interval",
+            "use_sde",
+            "sde_sample_freq",
         )
     }
+    record: dict[str, Any] = {}
+    if config.learner().zoo:
+        from htspg.experiments.zoo import zoo_entry
+
+        source, entry = zoo_entry(config.algo, train_env_id(task))
+        record["rl_zoo3"] = {"file": str(source), "entry": entry}
+    record["normalized"] = model.get_vec_normalize_env() is not None
     write_json(
         folder / "sb3.json",
         {
@@ -368,6 +408,7 @@ def _write_config(
             "stable_baselines3_version": version,
             "hyperparameters": hyper,
             "policy_architecture": repr(model.policy),
+            **record,
         },
     )
 
@@ -379,5 +420,6 @@ __all__ = [
     "evaluate_modes",
     "make_model",
     "require_sb3",
+    "train_env_id",
     "train_peer",
 ]

@@ -1,7 +1,9 @@
 """Equal-budget tuning of every entry of a figure on seeds that are never reported.
 
 Each entry gets the same number of candidates (:func:`catalog.tuning_candidates`), each run
-on the tuning seeds with a quarter of the figure's step budget; the candidate with the highest
+on the tuning seeds with a quarter of the figure's step budget (``beyond-paper``, whose budgets
+are small already: all of it, :data:`catalog.FULL_BUDGET_TUNING`); the SB3 peers are not
+tuned (they run SB3's defaults, or rl-zoo3's tuned values); the candidate with the highest
 mean final success rate wins (ties: the higher mean final return, then the first listed).
 The result, with every candidate's score and the command that produced it, is written to
 ``src/htspg/experiments/tuned/<figure>.json``, which ``htspg reproduce`` then applies.
@@ -20,6 +22,7 @@ from htspg.experiments import catalog
 from htspg.experiments.config import make_config
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
+from htspg.experiments.learners import PEERS
 from htspg.experiments.store import write_json
 from htspg.experiments.tuned_values import TUNED_DIR
 
@@ -28,9 +31,9 @@ def tuning_jobs(
     name: str, out: Path, seeds: tuple[int, ...]
 ) -> list[tuple[str, int, dict[str, Any], Job]]:
     """(entry key, candidate index, candidate, job) for every candidate of every entry."""
-    fig = catalog.figure(name, quick=True, tuned=False)
+    fig = catalog.figure(name, quick=name not in catalog.FULL_BUDGET_TUNING, tuned=False)
     jobs = []
-    for entry in fig.entries:
+    for entry in (e for e in fig.entries if e.algo not in PEERS):
         for i, candidate in enumerate(catalog.tuning_candidates(entry)):
             tag = "-".join(x for x in (entry.overrides.get("tag", ""), f"cand{i}") if x)
             overrides = {**entry.overrides, **candidate, "tag": tag}
@@ -77,7 +80,11 @@ def tune(
         "command": command or f"htspg tune {name}",
         "date": dt.date.today().isoformat(),
         "tuning_seeds": list(seeds),
-        "budget": "a quarter of the figure's environment-step budget per seed",
+        "budget": (
+            "the figure's environment-step budget per seed"
+            if name in catalog.FULL_BUDGET_TUNING
+            else "a quarter of the figure's environment-step budget per seed"
+        ),
         "score": "mean final success rate over the tuning seeds (ties: mean final return)",
         "entries": entries,
     }
