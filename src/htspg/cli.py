@@ -176,14 +176,15 @@ def _add_reproduce(sub: Any) -> None:
     r.add_argument(
         "figure",
         help="headline, parametrization, sparse-1d, hopper, hopper-snapshots, "
-        "peers-heavy-tailed (needs htspg[sb3]) or all (the 1-D figures)",
+        "peers-heavy-tailed (needs htspg[sb3]), beyond-paper (needs htspg[sb3] and, for its "
+        "rl-zoo3 rows, htspg[zoo]) or all (the 1-D figures)",
     )
     r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
     r.add_argument(
         "--quick",
         action="store_true",
         help="a quarter of the step budget (hopper and peers-heavy-tailed: a tenth; "
-        "hopper-snapshots: 40 iterations)",
+        "beyond-paper: a twentieth; hopper-snapshots: 40 iterations)",
     )
     r.add_argument(
         "--with-peers",
@@ -209,7 +210,7 @@ def _add_tune(sub: Any) -> None:
         "quarter of the figure's budget and store the winners in "
         "src/htspg/experiments/tuned/<figure>.json.",
     )
-    tn.add_argument("figure", help="parametrization or sparse-1d")
+    tn.add_argument("figure", help="parametrization, sparse-1d or beyond-paper")
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     _add_executor_arguments(tn)
 
