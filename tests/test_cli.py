@@ -195,6 +195,11 @@ def test_evaluate_and_plot_a_finished_run(
     assert [Path(s["run_dir"]).name for s in obj["seeds"]] == ["seed_0", "seed_1"]
     for s in obj["seeds"]:
         assert 0.0 <= s["success_rate"] <= 1.0 and 1 <= s["episode_length"] <= 200
+        # the deterministic policy too, on the same initial states
+        assert 0.0 <= s["det_success_rate"] <= 1.0 and 1 <= s["det_episode_length"] <= 200
+    assert main(["evaluate", str(config_dir), "--episodes", "3"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("; deterministic: success rate") == 2
     # One seed folder alone, evaluated twice with the same --seed: the same numbers.
     single = str(config_dir / "seed_0")
     assert main(["evaluate", single, "--episodes", "3", "--json"]) == 0
