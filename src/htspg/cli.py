@@ -179,7 +179,10 @@ def _add_reproduce(sub: Any) -> None:
         "peers-heavy-tailed (needs htspg[sb3]), beyond-paper (needs htspg[sb3] and, for its "
         "rl-zoo3 rows, htspg[zoo]) or all (the 1-D figures)",
     )
-    r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
+    r.add_argument(
+        "--seeds",
+        help="a number of seeds (0..N-1) or a list like 0-9 (default 10; beyond-paper --quick: 3)",
+    )
     r.add_argument(
         "--quick",
         action="store_true",
@@ -429,10 +432,11 @@ def _reproduce(args: argparse.Namespace) -> int:
                 print(f"note: {fig.name} has no sparse 1-D task panel; no peers", file=sys.stderr)
         figures = peered
     executor = make_executor(args.executor, args.workers, args.address)
-    seeds = _seed_list(args.seeds)
-    if len(seeds) < 10:
-        print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
     for fig in figures:
+        default = str(fig.quick_seeds) if args.quick and fig.quick_seeds else "10"
+        seeds = _seed_list(args.seeds or default)
+        if len(seeds) < 10:
+            print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
         if not load_tuned(fig.name) and fig.name not in catalog.UNTUNED_FIGURES:
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name

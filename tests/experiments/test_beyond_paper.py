@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from htspg.experiments import catalog
 from htspg.experiments.config import make_config
 from htspg.experiments.tuning import tuning_jobs
@@ -36,9 +38,12 @@ def test_budgets_are_equal_within_each_panel_and_a_twentieth_when_quick() -> Non
             if e.algo == "sb3-sac" and not e.overrides.get("zoo"):
                 assert tuple(e.overrides["net_arch"]) == (64, 64)
             config = make_config(e.env, e.algo, e.policy, **e.overrides)
-            assert config.eval_every_steps * catalog.BEYOND_EVALUATIONS == config.max_env_steps
+            evaluations = catalog.BEYOND_QUICK_EVALUATIONS if quick else catalog.BEYOND_EVALUATIONS
+            assert config.eval_every_steps * evaluations == config.max_env_steps
         assert all(len(b) == 1 for b in budgets.values())
-    assert "a twentieth" in catalog.figure("beyond-paper", quick=True).description
+    quick = catalog.figure("beyond-paper", quick=True)
+    assert "a twentieth of the step budget, 3 seeds" in quick.description
+    assert quick.quick_seeds == catalog.BEYOND_QUICK_SEEDS == 3
 
 
 def test_tuning_runs_the_papers_methods_alone_with_the_full_budget() -> None:
@@ -48,3 +53,24 @@ def test_tuning_runs_the_papers_methods_alone_with_the_full_budget() -> None:
     for key, _, _, job in jobs:
         env = key.split("/")[0]
         assert job.config.max_env_steps == catalog.BEYOND_BUDGETS[env]["ppo"]
+
+
+def test_reproduce_quick_runs_three_seeds_unless_told(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`reproduce beyond-paper --quick` defaults to seeds 0-2; --seeds, or the full figure,
+    keeps the usual 10."""
+    from htspg import cli
+    from htspg.experiments import figures
+
+    calls: list[tuple[int, ...]] = []
+
+    def fake_run_figure(fig, out, *, seeds, **kwargs):  # noqa: ANN001, ANN003, ANN202
+        calls.append(seeds)
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / f"{fig.name}.md").write_text("table\n")
+
+    monkeypatch.setattr(figures, "run_figure", fake_run_figure)
+    for extra in (["--quick"], ["--quick", "--seeds", "5"], []):
+        assert cli.main(["reproduce", "beyond-paper", "--out", str(tmp_path), *extra]) == 0
+    assert calls == [(0, 1, 2), tuple(range(5)), tuple(range(10))]

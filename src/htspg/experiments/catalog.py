@@ -70,6 +70,10 @@ BEYOND_BUDGETS = {
 #: ``beyond-paper``'s evaluations per run (fewer than the paper's figures' 40: an
 #: evaluation of MountainCarContinuous plays 999-step episodes, in both modes)
 BEYOND_EVALUATIONS = 20
+#: ``beyond-paper --quick``: a twentieth of the budgets, 5 evaluations, seeds 0-2 (an SB3
+#: evaluation costs one ``predict`` call per step of a 999-step episode, whatever the budget)
+BEYOND_QUICK_EVALUATIONS = 5
+BEYOND_QUICK_SEEDS = 3
 #: the SAC policies of ``beyond-paper``: SB3's Gaussian and two squashed htspg families
 SAC_FAMILIES = {
     "gaussian": "SAC (SB3, Gaussian)",
@@ -98,14 +102,16 @@ BEYOND_PAIRS = tuple(
 
 def beyond_budget(entry: Entry, quick: bool) -> dict[str, Any]:
     """An entry's step budget in ``beyond-paper`` (its task's, for SAC or for the rest), an
-    iteration cap it never reaches, :data:`BEYOND_EVALUATIONS` evaluations spaced by steps."""
+    iteration cap it never reaches, :data:`BEYOND_EVALUATIONS` evaluations spaced by steps
+    (``quick``: a twentieth of the budget, :data:`BEYOND_QUICK_EVALUATIONS` evaluations)."""
     kind = "sac" if entry.algo == "sb3-sac" else "ppo"
     factor = FIGURE_QUICK_FACTORS["beyond-paper"] if quick else 1.0
     steps = int(BEYOND_BUDGETS[entry.env][kind] * factor)
+    evaluations = BEYOND_QUICK_EVALUATIONS if quick else BEYOND_EVALUATIONS
     return {
         "max_env_steps": steps,
         "iterations": ITERATION_CAP,
-        "eval_every_steps": steps // BEYOND_EVALUATIONS,
+        "eval_every_steps": steps // evaluations,
     }
 
 
@@ -305,6 +311,7 @@ def _base_figures() -> dict[str, Figure]:
             "and SAC",
             tuple(_beyond_entries()),
             comparisons=BEYOND_PAIRS,
+            quick_seeds=BEYOND_QUICK_SEEDS,
         ),
         "peers-heavy-tailed": Figure(
             "peers-heavy-tailed",
@@ -405,6 +412,8 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
         factor = quick_factor(fig.entries[0].env, name)
         share = {0.25: "a quarter", 0.1: "a tenth", 0.05: "a twentieth"}.get(factor, f"{factor:g}")
         suffix = f" (quick: {share} of the step budget)"
+        if fig.quick_seeds:
+            suffix = f" (quick: {share} of the step budget, {fig.quick_seeds} seeds by default)"
     if quick and name == "hopper-snapshots":
         suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"
     return replace(fig, entries=tuple(entries), description=fig.description + suffix)

@@ -54,6 +54,8 @@ class Figure:
     #: pairs of entry keys ``<env>/<algo>-<policy>[-<tag>]`` (X, Y) whose probability of
     #: improvement P(X > Y) the figure's table adds (:mod:`htspg.experiments.comparisons`)
     comparisons: tuple[tuple[str, str], ...] = ()
+    #: the seeds (0..N-1) its ``--quick`` version runs when ``--seeds`` is not given (0: 10)
+    quick_seeds: int = 0
 
 
 def figure_jobs(
