@@ -26,14 +26,19 @@ def test_every_task_has_ppo_sac_and_the_papers_methods_with_the_zoo_on_mcc() -> 
 
 
 def test_budgets_are_equal_within_each_panel_and_a_twentieth_when_quick() -> None:
-    """SAC (64-64) gets its task's SAC budget; PPO, HT-SPG and RPG share the other one."""
+    """SAC (64-64) gets its task's SAC budget; PPO, HT-SPG and RPG share the other one; an
+    rl-zoo3 anchor gets at most rl-zoo3's own."""
     for quick in (False, True):
         fig = catalog.figure("beyond-paper", quick=quick, tuned=False)
         budgets: dict[str, set[int]] = {}
         for e in fig.entries:
-            budgets.setdefault(e.panel, set()).add(e.overrides["max_env_steps"])
+            if not e.overrides.get("zoo"):
+                budgets.setdefault(e.panel, set()).add(e.overrides["max_env_steps"])
             kind = "sac" if e.algo == "sb3-sac" else "ppo"
-            expected = catalog.BEYOND_BUDGETS[e.env][kind] * (0.05 if quick else 1)
+            expected = catalog.BEYOND_BUDGETS[e.env][kind]
+            if e.overrides.get("zoo"):  # rl-zoo3's own budget, if smaller
+                expected = min(expected, catalog.ZOO_BUDGETS[e.algo])
+            expected *= 0.05 if quick else 1
             assert e.overrides["max_env_steps"] == int(expected)
             if e.algo == "sb3-sac" and not e.overrides.get("zoo"):
                 assert tuple(e.overrides["net_arch"]) == (64, 64)

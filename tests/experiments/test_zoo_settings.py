@@ -74,3 +74,10 @@ def test_a_zoo_ppo_run_normalizes_and_records_its_source(tmp_path: Path) -> None
     with open(folder / "progress.csv", newline="") as f:
         assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [0, 16, 32]
     assert summary["env_steps"] == 32
+
+
+def test_the_figures_zoo_budgets_are_rl_zoo3s_own() -> None:
+    from htspg.experiments.catalog import ZOO_BUDGETS
+
+    for algo, steps in ZOO_BUDGETS.items():
+        assert _yaml(algo)["n_timesteps"] == steps

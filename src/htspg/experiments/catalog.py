@@ -60,13 +60,16 @@ def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, 
 
 
 #: ``beyond-paper``'s step budgets per seed: per task, one for PPO and the paper's methods
-#: (one panel), one for SAC (SB3's SAC steps ~10x slower than its PPO here: 171 steps/s with
-#: 64-64 networks), chosen so that the full figure fits in about 3 hours of 2 cores
+#: (one panel), one for SAC (SB3's SAC steps 10-20x slower than its PPO here: 90-170 steps/s
+#: with 64-64 networks), chosen so that the full figure takes about 3 hours of 2 cores
 BEYOND_BUDGETS = {
     "mcc": {"ppo": 100_000, "sac": 30_000},
-    "pendulum": {"ppo": 100_000, "sac": 20_000},
-    "pmc": {"ppo": 100_000, "sac": 20_000},
+    "pendulum": {"ppo": 50_000, "sac": 15_000},
+    "pmc": {"ppo": 50_000, "sac": 10_000},
 }
+#: rl-zoo3's own budgets (``n_timesteps``) for MountainCarContinuous-v0, which cap its anchor
+#: rows' (tests check them against rl-zoo3's files)
+ZOO_BUDGETS = {"sb3-ppo": 20_000, "sb3-sac": 50_000}
 #: ``beyond-paper``'s evaluations per run (fewer than the paper's figures' 40: an
 #: evaluation of MountainCarContinuous plays 999-step episodes, in both modes)
 BEYOND_EVALUATIONS = 20
@@ -101,12 +104,16 @@ BEYOND_PAIRS = tuple(
 
 
 def beyond_budget(entry: Entry, quick: bool) -> dict[str, Any]:
-    """An entry's step budget in ``beyond-paper`` (its task's, for SAC or for the rest), an
+    """An entry's step budget in ``beyond-paper`` (its task's, for SAC or for the rest; an
+    rl-zoo3 anchor's at most rl-zoo3's own, :data:`ZOO_BUDGETS`), an
     iteration cap it never reaches, :data:`BEYOND_EVALUATIONS` evaluations spaced by steps
     (``quick``: a twentieth of the budget, :data:`BEYOND_QUICK_EVALUATIONS` evaluations)."""
     kind = "sac" if entry.algo == "sb3-sac" else "ppo"
     factor = FIGURE_QUICK_FACTORS["beyond-paper"] if quick else 1.0
-    steps = int(BEYOND_BUDGETS[entry.env][kind] * factor)
+    steps = BEYOND_BUDGETS[entry.env][kind]
+    if entry.overrides.get("zoo"):
+        steps = min(steps, ZOO_BUDGETS[entry.algo])
+    steps = int(steps * factor)
     evaluations = BEYOND_QUICK_EVALUATIONS if quick else BEYOND_EVALUATIONS
     return {
         "max_env_steps": steps,
