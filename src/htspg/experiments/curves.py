@@ -92,8 +92,6 @@ def load_curves(
     success = np.empty((len(tables), grid_points))
     returns = np.empty_like(success)
     raw = []
-    has_det = all(r.get("eval_det_success_rate") is not None for rows in tables for r in rows)
-    det = np.empty((2, *success.shape)) if has_det else None
     for i, rows in enumerate(tables):
         x = np.array([r["env_steps"] for r in rows])
         y = np.array([r["eval_success_rate"] for r in rows])
@@ -101,9 +99,7 @@ def load_curves(
         success[i] = y[idx]
         returns[i] = np.array([r["eval_mean_return"] for r in rows])[idx]
         raw.append((x, y))
-        if det is not None:
-            for k, column in enumerate(("eval_det_success_rate", "eval_det_mean_return")):
-                det[k, i] = np.array([r[column] for r in rows], dtype=np.float64)[idx]
+    det = _deterministic_grid(tables, steps)
     return SeedCurves(
         label or Path(config_dir).name,
         steps,
@@ -114,6 +110,20 @@ def load_curves(
         det_success=None if det is None else det[0],
         det_returns=None if det is None else det[1],
     )
+
+
+def _deterministic_grid(tables: list[list[dict]], steps: Array) -> Array | None:
+    """The deterministic policy's success and return of every seed on the grid, shaped
+    ``[2, n_seeds, n_grid]``; None unless every evaluation of every seed has them."""
+    if not all(r.get("eval_det_success_rate") is not None for rows in tables for r in rows):
+        return None
+    det = np.empty((2, len(tables), len(steps)))
+    for i, rows in enumerate(tables):
+        x = np.array([r["env_steps"] for r in rows])
+        idx = np.searchsorted(x, steps, side="right") - 1
+        for k, column in enumerate(("eval_det_success_rate", "eval_det_mean_return")):
+            det[k, i] = np.array([r[column] for r in rows], dtype=np.float64)[idx]
+    return det
 
 
 def load_metric(
