@@ -113,3 +113,37 @@ def test_deterministic_curves_are_dashed_and_tabled(tmp_path: Path) -> None:
     assert "final success rate, deterministic [95% CI]" in table
     assert "| 1.00 [1.00, 1.00] | 2.0 [2.0, 2.0] |" in table
     assert table.count("| – ") == 2  # the plain curve lacks both deterministic cells
+
+
+def test_a_configuration_keeps_its_colour_across_panels_and_the_legend_lists_all(
+    tmp_path: Path,
+) -> None:
+    """Panels with different configurations: each label one colour everywhere; the legend
+    holds the union of the labels, each once."""
+    import matplotlib.pyplot as plt
+
+    seen: dict[str, set] = {}
+    texts: list[str] = []
+    original_plot, original_legend = plt.Axes.plot, plt.Figure.legend
+
+    def spy_plot(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        if "label" in kwargs:
+            seen.setdefault(kwargs["label"], set()).add(kwargs["color"])
+        return original_plot(self, *args, **kwargs)
+
+    def spy_legend(self, handles, labels, **kwargs):  # noqa: ANN001, ANN003, ANN202
+        texts.extend(labels)
+        return original_legend(self, handles, labels, **kwargs)
+
+    plt.Axes.plot, plt.Figure.legend = spy_plot, spy_legend  # type: ignore[method-assign]
+    try:
+        panels = [
+            Panel("a", [_curves("x", 0.5), _curves("y", 0.2), _curves("z", 0.1)]),
+            Panel("b", [_curves("w", 0.3), _curves("y", 0.4)]),
+        ]
+        plot_learning_curves(panels, tmp_path / "f.png")
+    finally:
+        plt.Axes.plot, plt.Figure.legend = original_plot, original_legend  # type: ignore[method-assign]
+    assert all(len(colours) == 1 for colours in seen.values())
+    assert len({next(iter(c)) for c in seen.values()}) == 4  # four labels, four colours
+    assert texts == ["x (n=3)", "y (n=3)", "z (n=3)", "w (n=3)"]

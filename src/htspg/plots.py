@@ -11,7 +11,7 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -42,16 +42,20 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
 
     Lines are the ``statistic`` ("mean" or "iqm") over seeds, bands its 95% bootstrap interval;
     solid: the stochastic policy's evaluations, dashed (where the runs have them): the
-    deterministic policy's, in the same colour.
+    deterministic policy's, in the same colour. A configuration (label) has one colour in
+    every panel, and the legend lists every configuration of the figure.
     """
     n = len(panels)
     fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 7.0), squeeze=False, layout="constrained")
+    colours: dict[str, str] = {}
+    for curves in (c for panel in panels for c in panel.curves):
+        colours.setdefault(curves.label, f"C{len(colours) % 10}")
     dashed = False
     for col, panel in enumerate(panels):
         for curves in panel.curves:
             pairs = ((curves.success, curves.det_success), (curves.returns, curves.det_returns))
             for row, (values, det) in enumerate(pairs):
-                _plot_modes(axes[row, col], curves, values, det, statistic)
+                _plot_modes(axes[row, col], curves, values, det, statistic, colours[curves.label])
                 dashed |= det is not None
         top, bottom = axes[0, col], axes[1, col]
         top.set_title(panel.title)
@@ -62,10 +66,12 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
             ax.set_xlabel("environment steps simulated (all batches)")
             ax.grid(alpha=0.3)
             ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
-    # one legend for the figure, below the panels, from the panel with the most curves
-    handles, labels = max(
-        (ax.get_legend_handles_labels() for ax in axes[0]), key=lambda h: len(h[1])
-    )
+    # one legend for the figure, below the panels: every configuration once
+    legend: dict[str, Any] = {}
+    for ax in axes[0]:
+        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(text, handle)
+    handles, labels = list(legend.values()), list(legend)
     ncol = legend_columns(labels, 4.6 * n, most=4)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     label = "mean" if statistic == "mean" else "interquartile mean"
@@ -78,11 +84,17 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
 
 
 def _plot_modes(
-    ax: plt.Axes, curves: SeedCurves, values: Array, det: Array | None, statistic: str
+    ax: plt.Axes,
+    curves: SeedCurves,
+    values: Array,
+    det: Array | None,
+    statistic: str,
+    colour: str,
 ) -> None:
     """One configuration's curve and band in ``ax``; its deterministic curve dashed, if any."""
     point, lo, hi = bootstrap_ci(values, statistic)
-    (line,) = ax.plot(curves.steps, point, label=f"{curves.label} (n={len(values)})")
+    label = f"{curves.label} (n={len(values)})"
+    (line,) = ax.plot(curves.steps, point, label=label, color=colour)
     ax.fill_between(curves.steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
     if det is not None:
         point, lo, hi = bootstrap_ci(det, statistic)
