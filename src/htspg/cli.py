@@ -425,6 +425,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         from htspg.experiments.peers import require_sb3
 
         require_sb3()
+    figures = [_zoo_available(fig) for fig in figures]
     if args.with_peers:
         peered = [catalog.with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
@@ -444,6 +445,24 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"wrote {out / (fig.name + '.png')} and {out / (fig.name + '.md')}", file=sys.stderr)
         print((out / f"{fig.name}.md").read_text())
     return 0
+
+
+def _zoo_available(fig: Any) -> Any:
+    """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
+    import importlib.util
+
+    from htspg.experiments import catalog
+
+    if importlib.util.find_spec("rl_zoo3") is not None:
+        return fig
+    lean = catalog.without_zoo(fig)
+    if lean.entries != fig.entries:
+        print(
+            f"note: rl-zoo3 is not installed; {fig.name}'s rl-zoo3 rows are left out "
+            "(pip install 'htspg[zoo]')",
+            file=sys.stderr,
+        )
+    return lean
 
 
 def _render(args: argparse.Namespace) -> int:

@@ -79,3 +79,32 @@ def test_reproduce_quick_runs_three_seeds_unless_told(
     for extra in (["--quick"], ["--quick", "--seeds", "5"], []):
         assert cli.main(["reproduce", "beyond-paper", "--out", str(tmp_path), *extra]) == 0
     assert calls == [(0, 1, 2), tuple(range(5)), tuple(range(10))]
+
+
+def test_without_rl_zoo3_the_anchor_rows_are_left_out(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib.util
+
+    from htspg import cli
+    from htspg.experiments import figures
+
+    lean = catalog.without_zoo(catalog.figure("beyond-paper"))
+    assert not any(e.overrides.get("zoo") for e in lean.entries)
+    assert len(lean.entries) == len(catalog.figure("beyond-paper").entries) - 2
+    assert lean.comparisons == catalog.BEYOND_PAIRS  # no pair names an anchor
+    ran: list[int] = []
+
+    def fake_run_figure(fig, out, **kwargs):  # noqa: ANN001, ANN003, ANN202
+        ran.append(len(fig.entries))
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / f"{fig.name}.md").write_text("table\n")
+
+    monkeypatch.setattr(figures, "run_figure", fake_run_figure)
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name: None if name == "rl_zoo3" else find_spec(name)
+    )
+    assert cli.main(["reproduce", "beyond-paper", "--quick", "--out", str(tmp_path)]) == 0
+    assert ran == [len(lean.entries)]
+    assert "rl-zoo3 rows are left out" in capsys.readouterr().err

@@ -266,6 +266,14 @@ def _peers_heavy_tailed_entries() -> list[Entry]:
     return entries
 
 
+def without_zoo(fig: Figure) -> Figure:
+    """``fig`` without its rl-zoo3 anchor entries (``zoo=True``) and the pairs naming them."""
+    keep = tuple(e for e in fig.entries if not e.overrides.get("zoo"))
+    keys = {entry_key(e) for e in keep}
+    pairs = tuple(p for p in fig.comparisons if set(p) <= keys)
+    return replace(fig, entries=keep, comparisons=pairs)
+
+
 def snapshot_overrides(quick: bool) -> dict[str, Any]:
     """``hopper-snapshots``' budget: 400 iterations (40 with ``--quick``), 20 evaluations."""
     iterations = SNAPSHOT_QUICK_ITERATIONS if quick else SNAPSHOT_ITERATIONS
