@@ -71,6 +71,7 @@ def test_a_zoo_ppo_run_normalizes_and_records_its_source(tmp_path: Path) -> None
     folder = tmp_path / "mcc" / "sb3-ppo-gaussian-zoo" / "seed_0"
     record = json.loads((folder / "sb3.json").read_text())
     assert record["rl_zoo3"]["entry"] == _yaml("sb3-ppo") and record["normalized"]
+    assert (folder / "vecnormalize.pkl").is_file() and (folder / "model.zip").is_file()
     with open(folder / "progress.csv", newline="") as f:
         assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [0, 16, 32]
     assert summary["env_steps"] == 32

@@ -22,18 +22,21 @@ copy. SAC steps one copy. A seed trains until it has simulated ``max_env_steps``
 panel's budget (PPO: the first multiple of ``PPO_ENVS`` at or above it). Evaluation follows
 the runner's protocol: at step 0 and whenever the simulated steps cross a multiple of
 ``eval_every_steps`` (and at the end), the stochastic policy
-(``model.predict(obs, deterministic=False)`` on the batched task's observations) plays
-``eval_episodes`` fresh fixed-length episodes of the batched task, and the final policy plays
-``final_eval_episodes``. SB3's ``seed=`` seeds training; the evaluation episodes draw from the
-seed's own numpy streams (the runner's ``eval`` and ``final`` streams) and sample their actions
-under a forked torch generator, so evaluating never changes what training does.
+(``model.predict(obs, deterministic=False)`` on the batched task's observations) and the
+deterministic one (``deterministic=True``) each play ``eval_episodes`` fresh fixed-length
+episodes of the batched task, and the final policy plays ``final_eval_episodes``. SB3's
+``seed=`` seeds training; the evaluation episodes draw from the seed's own numpy streams (the
+runner's ``eval``/``final`` streams, ``eval_det``/``final_det`` for the deterministic policy)
+and sample their actions under a forked torch generator, so evaluating never changes what
+training does.
 
 The run folder is the runner's (``OUT/<env>/sb3-ppo-gaussian/seed_<k>/`` with ``config.json``,
-``progress.csv`` and ``summary.json``), plus the final SB3 model (``model.zip``) and SB3's
-hyperparameters (``sb3.json``). ``iteration`` counts policy updates: PPO's rollout-and-update
-rounds, SAC's gradient steps. Resuming: a seed with a ``summary.json`` for this configuration
-and budget is reused; an unfinished seed restarts from step 0 (SB3 peers restart, they do not
-resume from a checkpoint).
+``progress.csv`` and ``summary.json``), plus the final SB3 model (``model.zip``), SB3's
+hyperparameters (``sb3.json``) and, for a model trained on normalized observations (rl-zoo3's
+``normalize``), its ``VecNormalize`` statistics (``vecnormalize.pkl``). ``iteration`` counts
+policy updates: PPO's rollout-and-update rounds, SAC's gradient steps. Resuming: a seed with a
+``summary.json`` for this configuration and budget is reused; an unfinished seed restarts from
+step 0 (SB3 peers restart, they do not resume from a checkpoint).
 """
 
 from __future__ import annotations
@@ -345,6 +348,9 @@ def _train_seed(
     finals = {mode: generators[names[1]] for mode, names in MODE_STREAMS.items()}
     final = evaluate_modes(model, task, finals, config.final_eval_episodes)
     model.save(folder / "model.zip")
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:  # the observation statistics the model was trained under
+        normalizer.save(str(folder / "vecnormalize.pkl"))
     summary = final_summary(
         task,
         final,
