@@ -46,7 +46,8 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     every panel, and the legend lists every configuration of the figure.
     """
     n = len(panels)
-    fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 7.0), squeeze=False, layout="constrained")
+    width = 4.6 * n
+    fig, axes = plt.subplots(2, n, figsize=(width, 7.0), squeeze=False, layout="constrained")
     colours: dict[str, str] = {}
     for curves in (c for panel in panels for c in panel.curves):
         colours.setdefault(curves.label, f"C{len(colours) % 10}")
@@ -72,11 +73,11 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
         for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
             legend.setdefault(text, handle)
     handles, labels = list(legend.values()), list(legend)
-    ncol = legend_columns(labels, 4.6 * n, most=4)
+    ncol = legend_columns(labels, width, most=4)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     label = "mean" if statistic == "mean" else "interquartile mean"
-    modes = "; solid: stochastic policy, dashed: deterministic policy" if dashed else ""
-    fig.suptitle(f"{label} over seeds, 95% bootstrap interval{modes}")
+    modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
+    fig.suptitle(f"{label} over seeds, 95% bootstrap interval{modes}", fontsize=11)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
