@@ -176,14 +176,18 @@ def _add_reproduce(sub: Any) -> None:
     r.add_argument(
         "figure",
         help="headline, parametrization, sparse-1d, pendulum-long, hopper, hopper-snapshots, "
-        "peers-heavy-tailed (needs htspg[sb3]) or all (parametrization and sparse-1d)",
+        "peers-heavy-tailed (needs htspg[sb3]), beyond-paper (needs htspg[sb3] and, for its "
+        "rl-zoo3 rows, htspg[zoo]) or all (parametrization and sparse-1d)",
     )
-    r.add_argument("--seeds", default="10", help="a number of seeds (0..N-1) or a list like 0-9")
+    r.add_argument(
+        "--seeds",
+        help="a number of seeds (0..N-1) or a list like 0-9 (default 10; beyond-paper --quick: 3)",
+    )
     r.add_argument(
         "--quick",
         action="store_true",
         help="a quarter of the step budget (hopper and peers-heavy-tailed: a tenth; "
-        "pendulum-long: a fortieth; hopper-snapshots: 40 iterations)",
+        "pendulum-long: a fortieth; beyond-paper: a twentieth; hopper-snapshots: 40 iterations)",
     )
     r.add_argument(
         "--with-peers",
@@ -210,7 +214,7 @@ def _add_tune(sub: Any) -> None:
         "quarter of the figure's budget and store the winners in "
         "src/htspg/experiments/tuned/<figure>.json.",
     )
-    tn.add_argument("figure", help="parametrization or sparse-1d")
+    tn.add_argument("figure", help="parametrization, sparse-1d or beyond-paper")
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     _add_executor_arguments(tn)
 
@@ -377,7 +381,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         for r in results:
             print(
                 f"{r['run_dir']}: success rate {r['success_rate']:.3f}, mean return "
-                f"{r['mean_return']:.3f}, mean episode length {r['episode_length']:.1f}"
+                f"{r['mean_return']:.3f}, mean episode length {r['episode_length']:.1f}; "
+                f"deterministic: success rate {r['det_success_rate']:.3f}, mean return "
+                f"{r['det_mean_return']:.3f}"
             )
     return 0
 
@@ -433,6 +439,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         from htspg.experiments.peers import require_sb3
 
         require_sb3()
+    figures = [_zoo_available(fig) for fig in figures]
     if args.with_peers:
         peered = [catalog.with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
@@ -440,10 +447,11 @@ def _reproduce(args: argparse.Namespace) -> int:
                 print(f"note: {fig.name} has no sparse 1-D task panel; no peers", file=sys.stderr)
         figures = peered
     executor = make_executor(args.executor, args.workers, args.address)
-    seeds = _seed_list(args.seeds)
-    if len(seeds) < 10:
-        print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
     for fig in figures:
+        default = str(fig.quick_seeds) if args.quick and fig.quick_seeds else "10"
+        seeds = _seed_list(args.seeds or default)
+        if len(seeds) < 10:
+            print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
         tuned = load_tuned(catalog.tuned_source(fig.name))
         if not tuned and fig.name not in catalog.UNTUNED_FIGURES:
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
@@ -452,6 +460,24 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"wrote {out / (fig.name + '.png')} and {out / (fig.name + '.md')}", file=sys.stderr)
         print((out / f"{fig.name}.md").read_text())
     return 0
+
+
+def _zoo_available(fig: Any) -> Any:
+    """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
+    import importlib.util
+
+    from htspg.experiments import catalog
+
+    if importlib.util.find_spec("rl_zoo3") is not None:
+        return fig
+    lean = catalog.without_zoo(fig)
+    if lean.entries != fig.entries:
+        print(
+            f"note: rl-zoo3 is not installed; {fig.name}'s rl-zoo3 rows are left out "
+            "(pip install 'htspg[zoo]')",
+            file=sys.stderr,
+        )
+    return lean
 
 
 def _render(args: argparse.Namespace) -> int:

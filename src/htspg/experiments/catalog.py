@@ -16,13 +16,13 @@ from htspg.envs import TASKS
 from htspg.experiments.config import defaults_for
 from htspg.experiments.figures import Entry, Figure
 from htspg.experiments.learners import PEERS
-from htspg.experiments.tuned_values import budget_values, load_tuned
+from htspg.experiments.tuned_values import ITERATION_CAP, budget_values, load_tuned
 
 TUNING_SEEDS = tuple(range(100, 105))
 REPORT_SEEDS = tuple(range(10))
 #: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
 #: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
-FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025}
+FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025, "beyond-paper": 0.05}
 #: figures that give their tasks a multiple of the task's budget
 FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0}
 #: figures that take the tuned values of another figure (the same entries at another budget)
@@ -33,6 +33,9 @@ PPO_FAMILIES = {
     "cauchy": "PPO (htspg.sb3, Cauchy)",
     "student-t": "PPO (htspg.sb3, Student-t ν=2)",
 }
+#: figures tuned with their full step budget, not a quarter of it (``beyond-paper``'s are
+#: small already)
+FULL_BUDGET_TUNING = ("beyond-paper",)
 #: ``hopper-snapshots`` trains for a number of iterations (the paper's 400), not steps
 SNAPSHOT_ITERATIONS = 400
 SNAPSHOT_QUICK_ITERATIONS = 40
@@ -64,6 +67,95 @@ def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, 
 def tuned_source(figure_name: str) -> str:
     """The figure whose stored tuning a figure applies (its own, or ``TUNED_FROM``'s)."""
     return TUNED_FROM.get(figure_name, figure_name)
+
+
+#: ``beyond-paper``'s step budgets per seed: per task, one for PPO and the paper's methods
+#: (one panel), one for SAC (SB3's SAC steps 10-20x slower than its PPO here: 90-170 steps/s
+#: with 64-64 networks), chosen so that the full figure takes about 3 hours of 2 cores
+BEYOND_BUDGETS = {
+    "mcc": {"ppo": 100_000, "sac": 30_000},
+    "pendulum": {"ppo": 50_000, "sac": 15_000},
+    "pmc": {"ppo": 50_000, "sac": 10_000},
+}
+#: rl-zoo3's own budgets (``n_timesteps``) for MountainCarContinuous-v0, which cap its anchor
+#: rows' (tests check them against rl-zoo3's files)
+ZOO_BUDGETS = {"sb3-ppo": 20_000, "sb3-sac": 50_000}
+#: ``beyond-paper``'s evaluations per run (fewer than the paper's figures' 40: an
+#: evaluation of MountainCarContinuous plays 999-step episodes, in both modes)
+BEYOND_EVALUATIONS = 20
+#: ``beyond-paper --quick``: a twentieth of the budgets, 5 evaluations, seeds 0-2 (an SB3
+#: evaluation costs one ``predict`` call per step of a 999-step episode, whatever the budget)
+BEYOND_QUICK_EVALUATIONS = 5
+BEYOND_QUICK_SEEDS = 3
+#: the SAC policies of ``beyond-paper``: SB3's Gaussian and two squashed htspg families
+SAC_FAMILIES = {
+    "gaussian": "SAC (SB3, Gaussian)",
+    "student-t": "SAC (htspg.sb3, squashed Student-t ν=2)",
+    "cauchy": "SAC (htspg.sb3, squashed Cauchy)",
+}
+#: SAC's networks in ``beyond-paper``: 64-64 (rl-zoo3's for MountainCarContinuous), not SB3's
+#: 256-256, for speed (171 env-steps/s here instead of 77)
+BEYOND_SAC = {"net_arch": (64, 64)}
+
+
+#: ``beyond-paper``'s comparisons (X, Y): each heavy-tailed policy against the Gaussian one of
+#: the same learner, and HT-SPG against RPG (both Cauchy), on every task
+BEYOND_PAIRS = tuple(
+    (f"{env}/{x}", f"{env}/{y}")
+    for env in BEYOND_BUDGETS
+    for x, y in (
+        ("sb3-ppo-cauchy", "sb3-ppo-gaussian"),
+        ("sb3-ppo-student-t", "sb3-ppo-gaussian"),
+        ("sb3-sac-student-t", "sb3-sac-gaussian"),
+        ("sb3-sac-cauchy", "sb3-sac-gaussian"),
+        ("htspg-cauchy", "rpg-cauchy"),
+    )
+)
+
+
+def beyond_budget(entry: Entry, quick: bool) -> dict[str, Any]:
+    """An entry's step budget in ``beyond-paper`` (its task's, for SAC or for the rest; an
+    rl-zoo3 anchor's at most rl-zoo3's own, :data:`ZOO_BUDGETS`), an
+    iteration cap it never reaches, :data:`BEYOND_EVALUATIONS` evaluations spaced by steps
+    (``quick``: a twentieth of the budget, :data:`BEYOND_QUICK_EVALUATIONS` evaluations)."""
+    kind = "sac" if entry.algo == "sb3-sac" else "ppo"
+    factor = FIGURE_QUICK_FACTORS["beyond-paper"] if quick else 1.0
+    steps = BEYOND_BUDGETS[entry.env][kind]
+    if entry.overrides.get("zoo"):
+        steps = min(steps, ZOO_BUDGETS[entry.algo])
+    steps = int(steps * factor)
+    evaluations = BEYOND_QUICK_EVALUATIONS if quick else BEYOND_EVALUATIONS
+    return {
+        "max_env_steps": steps,
+        "iterations": ITERATION_CAP,
+        "eval_every_steps": steps // evaluations,
+    }
+
+
+def _beyond_entries() -> list[Entry]:
+    """Per task: SB3 PPO (Gaussian, Cauchy, Student-t) with HT-SPG and RPG (Cauchy) in one
+    panel, SB3 SAC (Gaussian, squashed Student-t and Cauchy, 64-64) in another; on
+    MountainCarContinuous also rl-zoo3's tuned PPO (gSDE) and SAC as anchors."""
+    entries = []
+    for env in BEYOND_BUDGETS:
+        title = TASKS[env].title
+        ppo = f"{title}: PPO, HT-SPG, RPG"
+        sac = f"{title}: SAC (64-64)"
+        for family, label in PPO_FAMILIES.items():
+            entries.append(Entry(env, "sb3-ppo", family, label=label, panel=ppo))
+        if env == "mcc":
+            zoo = {"zoo": True, "tag": "zoo"}
+            entries.append(Entry(env, "sb3-ppo", "gaussian", zoo, "PPO (rl-zoo3 tuned, gSDE)", ppo))
+        entries.append(Entry(env, "htspg", "cauchy", panel=ppo))
+        entries.append(Entry(env, "rpg", "cauchy", panel=ppo))
+        for family, label in SAC_FAMILIES.items():
+            entries.append(Entry(env, "sb3-sac", family, dict(BEYOND_SAC), label, sac))
+        if env == "mcc":
+            entries.append(
+                Entry(env, "sb3-sac", "gaussian", {"zoo": True, "tag": "zoo"},
+                      "SAC (rl-zoo3 tuned, gSDE, 64-64)", sac)
+            )  # fmt: skip
+    return entries
 
 
 def entry_key(entry: Entry) -> str:
@@ -184,6 +276,14 @@ def _peers_heavy_tailed_entries() -> list[Entry]:
     return entries
 
 
+def without_zoo(fig: Figure) -> Figure:
+    """``fig`` without its rl-zoo3 anchor entries (``zoo=True``) and the pairs naming them."""
+    keep = tuple(e for e in fig.entries if not e.overrides.get("zoo"))
+    keys = {entry_key(e) for e in keep}
+    pairs = tuple(p for p in fig.comparisons if set(p) <= keys)
+    return replace(fig, entries=keep, comparisons=pairs)
+
+
 def snapshot_overrides(quick: bool) -> dict[str, Any]:
     """``hopper-snapshots``' budget: 400 iterations (40 with ``--quick``), 20 evaluations."""
     iterations = SNAPSHOT_QUICK_ITERATIONS if quick else SNAPSHOT_ITERATIONS
@@ -216,8 +316,7 @@ def _base_figures() -> dict[str, Figure]:
         ),
         "pendulum-long": Figure(
             "pendulum-long",
-            "Sparse Pendulum at ten times the budget: the sparse-1d panel's methods and tuned "
-            "values at 10⁷ environment steps per seed",
+            "Sparse Pendulum at 10× the budget: sparse-1d's panel and tuned values, 10⁷ steps",
             tuple(_sparse_entries("pendulum")),
         ),
         "hopper": Figure(
@@ -233,6 +332,16 @@ def _base_figures() -> dict[str, Figure]:
             "(BC warm start + guidance), evaluated at iteration 400",
             tuple(_snapshot_entries()),
             seeds=tuple(range(5)),
+        ),
+        "beyond-paper": Figure(
+            "beyond-paper",
+            "Beyond the paper's toys: heavy-tailed PPO and SAC (SB3 defaults) vs their "
+            "Gaussian policies on Gymnasium's MountainCarContinuous-v0, Sparse Pendulum and "
+            "Pathological Mountain Car, with HT-SPG and RPG (Cauchy) and rl-zoo3's tuned PPO "
+            "and SAC",
+            tuple(_beyond_entries()),
+            comparisons=BEYOND_PAIRS,
+            quick_seeds=BEYOND_QUICK_SEEDS,
         ),
         "peers-heavy-tailed": Figure(
             "peers-heavy-tailed",
@@ -327,6 +436,8 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     entries = []
     for e in fig.entries:
         overrides = {**e.overrides, **budget_overrides(e.env, quick, name)}
+        if name == "beyond-paper":
+            overrides = {**e.overrides, **beyond_budget(e, quick)}
         if name == "headline":
             overrides = dict(e.overrides)  # the headline figure runs the plain defaults
         if name == "hopper-snapshots":
@@ -336,8 +447,11 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     suffix = ""
     if quick and name != "headline":
         factor = quick_factor(fig.entries[0].env, name)
-        share = {0.25: "a quarter", 0.1: "a tenth", 0.025: "a fortieth"}.get(factor, f"{factor:g}")
+        shares = {0.25: "a quarter", 0.1: "a tenth", 0.05: "a twentieth", 0.025: "a fortieth"}
+        share = shares.get(factor, f"{factor:g}")
         suffix = f" (quick: {share} of the step budget)"
+        if fig.quick_seeds:
+            suffix = f" (quick: {share} of the step budget, {fig.quick_seeds} seeds by default)"
     if quick and name == "hopper-snapshots":
         suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"
     return replace(fig, entries=tuple(entries), description=fig.description + suffix)

@@ -22,18 +22,21 @@ copy. SAC steps one copy. A seed trains until it has simulated ``max_env_steps``
 panel's budget (PPO: the first multiple of ``PPO_ENVS`` at or above it). Evaluation follows
 the runner's protocol: at step 0 and whenever the simulated steps cross a multiple of
 ``eval_every_steps`` (and at the end), the stochastic policy
-(``model.predict(obs, deterministic=False)`` on the batched task's observations) plays
-``eval_episodes`` fresh fixed-length episodes of the batched task, and the final policy plays
-``final_eval_episodes``. SB3's ``seed=`` seeds training; the evaluation episodes draw from the
-seed's own numpy streams (the runner's ``eval`` and ``final`` streams) and sample their actions
-under a forked torch generator, so evaluating never changes what training does.
+(``model.predict(obs, deterministic=False)`` on the batched task's observations) and the
+deterministic one (``deterministic=True``) each play ``eval_episodes`` fresh fixed-length
+episodes of the batched task, and the final policy plays ``final_eval_episodes``. SB3's
+``seed=`` seeds training; the evaluation episodes draw from the seed's own numpy streams (the
+runner's ``eval``/``final`` streams, ``eval_det``/``final_det`` for the deterministic policy)
+and sample their actions under a forked torch generator, so evaluating never changes what
+training does.
 
 The run folder is the runner's (``OUT/<env>/sb3-ppo-gaussian/seed_<k>/`` with ``config.json``,
-``progress.csv`` and ``summary.json``), plus the final SB3 model (``model.zip``) and SB3's
-hyperparameters (``sb3.json``). ``iteration`` counts policy updates: PPO's rollout-and-update
-rounds, SAC's gradient steps. Resuming: a seed with a ``summary.json`` for this configuration
-and budget is reused; an unfinished seed restarts from step 0 (SB3 peers restart, they do not
-resume from a checkpoint).
+``progress.csv`` and ``summary.json``), plus the final SB3 model (``model.zip``), SB3's
+hyperparameters (``sb3.json``) and, for a model trained on normalized observations (rl-zoo3's
+``normalize``), its ``VecNormalize`` statistics (``vecnormalize.pkl``). ``iteration`` counts
+policy updates: PPO's rollout-and-update rounds, SAC's gradient steps. Resuming: a seed with a
+``summary.json`` for this configuration and budget is reused; an unfinished seed restarts from
+step 0 (SB3 peers restart, they do not resume from a checkpoint).
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ from htspg.experiments.config import TrainConfig
 from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import PEERS
 from htspg.experiments.runfolder import (
+    MODE_STREAMS,
     STREAMS,
     RunResult,
     TrainOptions,
@@ -91,14 +95,22 @@ def require_sb3() -> Any:
 
 
 def evaluate_model(
-    model: Any, task: BatchedTask, rng: np.random.Generator, episodes: int
+    model: Any,
+    task: BatchedTask,
+    rng: np.random.Generator,
+    episodes: int,
+    deterministic: bool = False,
 ) -> Evaluation:
-    """Play ``episodes`` fixed-length episodes of ``task`` with the SB3 model's stochastic policy.
+    """Play ``episodes`` fixed-length episodes of ``task`` with the SB3 model's stochastic
+    policy, or with ``deterministic`` its ``predict(obs, deterministic=True)`` action.
 
     Initial states come from ``rng``; the actions are sampled under a torch generator seeded
-    from ``rng`` and restored afterwards. Results are shaped ``[1]`` (one seed), as
+    from ``rng`` and restored afterwards. A model trained on normalized observations
+    (``VecNormalize``, as rl-zoo3's ``normalize: true``) sees them normalized by its training
+    statistics. Results are shaped ``[1]`` (one seed), as
     :func:`~htspg.experiments.evaluation.evaluate` gives them.
     """
+    normalizer = model.get_vec_normalize_env()
     state = task.initial_state(rng, episodes)
     active = np.arange(episodes)
     total_return = np.zeros(episodes)
@@ -108,7 +120,9 @@ def evaluate_model(
         torch.manual_seed(int(rng.integers(2**62)))
         for _ in range(task.max_episode_steps):
             obs = task.observe(state).astype(np.float32)
-            action, _ = model.predict(obs, deterministic=False)
+            if normalizer is not None:
+                obs = normalizer.normalize_obs(obs)
+            action, _ = model.predict(obs, deterministic=deterministic)
             tr = task.step(state, np.asarray(action, np.float64).reshape(len(active), -1))
             total_return[active] += tr.reward
             length[active] += 1
@@ -135,6 +149,17 @@ def evaluate_model(
     )
 
 
+def evaluate_modes(
+    model: Any, task: BatchedTask, rngs: dict[str, np.random.Generator], episodes: int
+) -> dict[str, Evaluation]:
+    """:func:`evaluate_model` in both modes (stochastic ``""``, deterministic ``"det_"``),
+    each on its own stream."""
+    return {
+        mode: evaluate_model(model, task, rngs[mode], episodes, deterministic=mode == "det_")
+        for mode in MODE_STREAMS
+    }
+
+
 @dataclass
 class _Recorder:
     """SB3's per-step callback: evaluates on schedule, writes progress, stops at the budget."""
@@ -142,7 +167,7 @@ class _Recorder:
     model: Any
     config: TrainConfig
     task: BatchedTask
-    rng: np.random.Generator
+    rngs: dict[str, np.random.Generator]  # per evaluation mode (MODES): its periodic stream
     folder: Path
     bar: Any
     started: float
@@ -158,7 +183,7 @@ class _Recorder:
 
     def record(self, steps: int) -> None:
         """Evaluate the current policy and append a progress row at ``steps`` steps."""
-        ev = evaluate_model(self.model, self.task, self.rng, self.config.eval_episodes)
+        ev = evaluate_modes(self.model, self.task, self.rngs, self.config.eval_episodes)
         row: dict[str, Any] = {
             "iteration": self.iteration(),
             "env_steps": steps,
@@ -172,7 +197,7 @@ class _Recorder:
         write_progress(self.folder / "progress.csv", self.rows, progress_columns(self.task, "sb3"))
         self.bar.update(steps - self.reported)
         self.reported = steps
-        self.bar.set_postfix(eval_success=f"{ev.success_rate[0]:.2f}", refresh=False)
+        self.bar.set_postfix(eval_success=f"{ev[''].success_rate[0]:.2f}", refresh=False)
 
     def __call__(self, local_vars: dict[str, Any], global_vars: dict[str, Any]) -> bool:
         """Called by SB3 after every environment step; ``False`` ends training."""
@@ -248,12 +273,19 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
     its policy is SB3's ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedPolicy`
     of the config's family (and shape parameter) otherwise. ``sb3-sac`` steps one copy, with
     SB3's SAC ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedSACPolicy` (the
-    family squashed by tanh, SB3's SAC networks) otherwise.
+    family squashed by tanh, SB3's SAC networks) otherwise, its networks ``net_arch``. With
+    ``zoo``, both take rl-zoo3's tuned settings for the environment instead
+    (:mod:`htspg.experiments.zoo`). The environment is the task's Gymnasium face, or the
+    Gymnasium environment the task names as ``train_env_id`` (``mcc``: Gymnasium's own
+    ``MountainCarContinuous-v0``).
     """
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
-    env_id = ENV_IDS[task.name]
+    env_id = train_env_id(task)
+    learner = config.learner()
+    if learner.zoo:
+        return _zoo_model(sb3, config, env_id, seed)
     policy: Any = "MlpPolicy"
     kwargs: dict[str, Any] = {}
     if config.policy != "gaussian":
@@ -265,6 +297,7 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
             "family_kwargs": dict(config.family_params),
         }
     if config.algo == "sb3-sac":
+        kwargs.setdefault("policy_kwargs", {})["net_arch"] = list(learner.net_arch)
         env = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed)
         return sb3.SAC(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
     env = make_vec_env(lambda: gym.make(env_id), n_envs=PPO_ENVS, seed=seed)
@@ -272,6 +305,29 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
         policy, env, n_steps=PPO_ROLLOUT // PPO_ENVS, seed=seed, device="cpu", verbose=0, **kwargs
     )
     return model, env
+
+
+def train_env_id(task: BatchedTask) -> str:
+    """The Gymnasium id a peer trains on: the task's ``train_env_id`` if it names one (a
+    Gymnasium environment it batches), else its own face's."""
+    return str(getattr(task, "train_env_id", "") or ENV_IDS[task.name])
+
+
+def _zoo_model(sb3: Any, config: TrainConfig, env_id: str, seed: int) -> tuple[Any, Any]:
+    """A peer with rl-zoo3's tuned settings for ``env_id``: its SB3 arguments, its number of
+    environment copies and, if it normalizes, a ``VecNormalize`` around them."""
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from htspg.experiments.zoo import zoo_settings
+
+    zoo = zoo_settings(config.algo, env_id)
+    env = make_vec_env(lambda: gym.make(env_id), n_envs=zoo.n_envs, seed=seed)
+    if zoo.normalize is not None:
+        env = VecNormalize(env, **zoo.normalize)
+    cls = sb3.SAC if config.algo == "sb3-sac" else sb3.PPO
+    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **zoo.kwargs), env
 
 
 def _train_seed(
@@ -283,14 +339,18 @@ def _train_seed(
     streams = dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True))
     model, env = make_model(sb3, config, task, seed)
     _write_config(folder, config, task, model, seed, sb3.__version__)
-    eval_rng = np.random.Generator(np.random.PCG64(streams["eval"]))
-    recorder = _Recorder(model, config, task, eval_rng, folder, bar, started)
+    generators = {name: np.random.Generator(np.random.PCG64(s)) for name, s in streams.items()}
+    periodic = {mode: generators[names[0]] for mode, names in MODE_STREAMS.items()}
+    recorder = _Recorder(model, config, task, periodic, folder, bar, started)
     recorder.record(0)
     model.learn(total_timesteps=config.max_env_steps, callback=recorder, progress_bar=False)
     env.close()
-    final_rng = np.random.Generator(np.random.PCG64(streams["final"]))
-    final = evaluate_model(model, task, final_rng, config.final_eval_episodes)
+    finals = {mode: generators[names[1]] for mode, names in MODE_STREAMS.items()}
+    final = evaluate_modes(model, task, finals, config.final_eval_episodes)
     model.save(folder / "model.zip")
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:  # the observation statistics the model was trained under
+        normalizer.save(str(folder / "vecnormalize.pkl"))
     summary = final_summary(
         task,
         final,
@@ -333,8 +393,17 @@ def _write_config(
             "train_freq",
             "gradient_steps",
             "target_update_interval",
+            "use_sde",
+            "sde_sample_freq",
         )
     }
+    record: dict[str, Any] = {}
+    if config.learner().zoo:
+        from htspg.experiments.zoo import zoo_entry
+
+        source, entry = zoo_entry(config.algo, train_env_id(task))
+        record["rl_zoo3"] = {"file": str(source), "entry": entry}
+    record["normalized"] = model.get_vec_normalize_env() is not None
     write_json(
         folder / "sb3.json",
         {
@@ -345,6 +414,7 @@ def _write_config(
             "stable_baselines3_version": version,
             "hyperparameters": hyper,
             "policy_architecture": repr(model.policy),
+            **record,
         },
     )
 
@@ -353,7 +423,9 @@ __all__ = [
     "PPO_ENVS",
     "SB3_CLASSES",
     "evaluate_model",
+    "evaluate_modes",
     "make_model",
     "require_sb3",
+    "train_env_id",
     "train_peer",
 ]
