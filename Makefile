@@ -33,6 +33,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/compiled_rollout.py
 
 # What `htspg render` and `htspg reproduce hopper-snapshots` need: OSMesa for MuJoCo's
 # offscreen rendering on the CPU (Debian's libosmesa6; run as root) and imageio's ffmpeg
