@@ -7,6 +7,7 @@ episodes from its own random stream, so adding one never changes the other's num
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,26 +43,19 @@ def evaluate(
     rngs: list[np.random.Generator],
     episodes: int,
     backend: str = "compiled",
+    deterministic: bool = False,
 ) -> Evaluation:
-    """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed (stochastic),
-    played by the rollout ``backend``."""
+    """Run ``episodes`` episodes of ``task.max_episode_steps`` steps per seed, played by the
+    rollout ``backend``: of the stochastic policy, or with ``deterministic`` of its location
+    (the standardized noise all zeros; the initial states drawn from ``rngs`` as ever)."""
     xi = draw_noise(task, policy.family, rngs, episodes, horizon=task.max_episode_steps)
+    if deterministic:
+        xi = replace(xi, noise=np.zeros_like(xi.noise))
     return _summarize(task, rollout(task, policy, theta, xi, backend))
 
 
-def evaluate_deterministic(
-    task: BatchedTask,
-    policy: Policy,
-    theta: Array,
-    rngs: list[np.random.Generator],
-    episodes: int,
-    backend: str = "compiled",
-) -> Evaluation:
-    """As :func:`evaluate`, with the policy's location as the action (the standardized noise
-    all zeros); the initial states come from ``rngs``, drawn as :func:`evaluate` draws them."""
-    xi = draw_noise(task, policy.family, rngs, episodes, horizon=task.max_episode_steps)
-    xi = replace(xi, noise=np.zeros_like(xi.noise))
-    return _summarize(task, rollout(task, policy, theta, xi, backend))
+#: :func:`evaluate` of the deterministic policy (its location)
+evaluate_deterministic = partial(evaluate, deterministic=True)
 
 
 #: the evaluation modes by the prefix of their progress columns (``eval_*``, ``eval_det_*``)
