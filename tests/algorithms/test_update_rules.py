@@ -316,3 +316,27 @@ def test_check_finite_names_the_bad_seeds() -> None:
     values[1, 0], values[2, 1] = np.nan, np.inf
     with pytest.raises(HtspgError, match=r"\[1, 2\].*--lr"):
         check_finite("gradient estimate", values)
+
+
+def test_htspg_adam_variant_steps_as_torch_adam_on_the_tracked_direction() -> None:
+    """``optimizer="adam"``: eq. 13's g_k unchanged, and θ moved by torch's Adam (maximizing,
+    its default β and ε) fed g_k as the gradient; the moments live in the checkpointed state."""
+    import torch
+
+    lr, beta = 0.05, 0.2
+    algo = HTSPG(lr=lr, beta=beta, optimizer="adam")
+    state = algo.initial_state(THETA0)
+    sampler = _sampler()
+    theta_t = torch.tensor(THETA0, requires_grad=True)
+    adam = torch.optim.Adam([theta_t], lr=lr, maximize=True)
+    g = np.zeros_like(THETA0)
+    for k in range(3):
+        state, _ = algo.iterate(state, sampler)  # type: ignore[arg-type]
+        g = htspg_direction(g, GRADS[2 * k], GRADS[2 * k + 1], beta)
+        theta_t.grad = torch.tensor(g)
+        adam.step()
+        np.testing.assert_allclose(state["tracking"], g, rtol=1e-12)
+        np.testing.assert_allclose(state["theta"], theta_t.detach().numpy(), rtol=1e-12)
+        np.testing.assert_array_equal(state["adam_t"], [k + 1, k + 1])
+    with pytest.raises(HtspgError, match="unknown optimizer 'rmsprop'; allowed: adam, sgd"):
+        HTSPG(optimizer="rmsprop")

@@ -58,6 +58,9 @@ LONG: dict[str, Any] = {
         "eval_episodes": 4,
         "final_eval_episodes": 5,
         "checkpoint_every": 5,
+        # the numpy rollout: slow enough that a kill lands mid-run (the compiled one can
+        # finish a job between a checkpoint and the kill that waits for it)
+        "backend": "numpy",
     },
 }
 

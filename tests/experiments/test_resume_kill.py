@@ -14,7 +14,7 @@ from run_numbers import numbers_of_run
 
 from htspg.cli import main
 
-ITERATIONS = 40
+ITERATIONS = 200  # the compiled rollout runs an iteration in a millisecond: margin for the kill
 TRAIN = [
     "train",
     "--env",

@@ -26,8 +26,11 @@ from htspg.algorithms.base import (
 from htspg.errors import HtspgError
 from htspg.estimators import GradientEstimate
 from htspg.guidance import STATE_KEYS, Guidance, GuidanceSettings, guidance_state
-from htspg.params import check_interval, check_nonnegative, check_positive
+from htspg.params import check_choice, check_interval, check_nonnegative, check_positive
 from htspg.rollout import Batch
+
+#: the steps of eq. 14 HT-SPG can take (``optimizer``)
+OPTIMIZERS = ("sgd", "adam")
 
 
 def htspg_direction(g_prev: Array, grad_now: Array, grad_prev: Array, beta: float) -> Array:
@@ -36,6 +39,21 @@ def htspg_direction(g_prev: Array, grad_now: Array, grad_prev: Array, beta: floa
     ``grad_now`` is ∇̂J(θ_k, ξ_k(θ_k)) and ``grad_prev`` is ∇̂J(θ_{k-1}, ξ_k(θ_{k-1})).
     """
     return (1.0 - beta) * g_prev + beta * grad_now + (1.0 - beta) * (grad_now - grad_prev)
+
+
+#: Adam's constants in the ``adam`` variant (torch.optim.Adam's defaults)
+ADAM_BETA1, ADAM_BETA2, ADAM_EPS = 0.9, 0.999, 1e-8
+
+
+def adam_direction(state: State, g: Array) -> tuple[Array, State]:
+    """Adam's step direction m̂/(√v̂ + ε) for the tracked direction ``g`` (ascent), and the
+    moments ``adam_m``, ``adam_v`` and step counts ``adam_t`` after it, per seed."""
+    t = state["adam_t"] + 1.0
+    m = ADAM_BETA1 * state["adam_m"] + (1.0 - ADAM_BETA1) * g
+    v = ADAM_BETA2 * state["adam_v"] + (1.0 - ADAM_BETA2) * g * g
+    m_hat = m / (1.0 - ADAM_BETA1 ** t[:, None])
+    v_hat = v / (1.0 - ADAM_BETA2 ** t[:, None])
+    return m_hat / (np.sqrt(v_hat) + ADAM_EPS), {"adam_m": m, "adam_v": v, "adam_t": t}
 
 
 @dataclass
@@ -59,6 +77,10 @@ class HTSPG(Algorithm):
     guidance: float = 0.0
     """w_0, the initial weight of the discriminator reward −log D(s, a) added to the reward,
     decayed by LOGO's δ schedule (0: no guidance term; needs demonstrations)"""
+    optimizer: str = "sgd"
+    """the step of eq. 14: sgd (θ += η g_k, Algorithm 1) or adam (θ += η m̂/(√v̂ + ε), Adam's
+    moments of g_k with torch's β = 0.9, 0.999 and ε = 1e-8: a labelled variant, not the
+    paper's algorithm)"""
 
     name: ClassVar[str] = "htspg"
     _guidance: Guidance | None = field(default=None, init=False, repr=False, compare=False)
@@ -67,6 +89,7 @@ class HTSPG(Algorithm):
         check_positive("lr", self.lr)
         check_interval("beta", self.beta, 0.0, 1.0, "(]")
         check_nonnegative("guidance", self.guidance, "no guidance term")
+        check_choice("optimizer", self.optimizer, OPTIMIZERS)
 
     def needs_demonstrations(self) -> bool:
         """With a guidance term: its discriminator learns from the demonstrations."""
@@ -82,6 +105,9 @@ class HTSPG(Algorithm):
         }
         if self.guidance:
             state.update(guidance_state(GuidanceSettings(), len(theta0), "weight", self.guidance))
+        if self.optimizer == "adam":
+            moments = {"adam_m": np.zeros_like(theta0), "adam_v": np.zeros_like(theta0)}
+            state.update(moments, adam_t=np.zeros(len(theta0)))
         return state
 
     def _guide(self, sampler: Sampler) -> Guidance:
@@ -138,8 +164,12 @@ class HTSPG(Algorithm):
             estimate_norm=norms(now.grad),
             direction_norm=norms(g),
         )
+        step = g
+        if self.optimizer == "adam":
+            step, moments = adam_direction(state, g)
+            extra = {**extra, **moments}
         new_state = {
-            "theta": state["theta"] + self.lr * g,
+            "theta": state["theta"] + self.lr * step,
             "theta_prev": state["theta"],
             "tracking": g,
             **extra,
