@@ -196,3 +196,39 @@ def test_a_lock_that_cannot_be_written_is_one_line(
     with pytest.raises(HtspgError, match=f"cannot write {lock}: Read-only.*another --out"):
         with runfolder.locked([folder]):
             pass
+
+
+def test_attempt_abandons_the_work_a_signal_interrupts_and_keeps_the_work_done() -> None:
+    """A signal inside the function: Aborted. A signal that lands after the function
+    returned, while the region closes: the value is kept and the stop left to requested().
+    The function's own error passes through."""
+    from contextlib import contextmanager
+
+    from htspg.experiments import stopping
+
+    def interrupted() -> int:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises before this ends
+        return 1
+
+    with stopping.handle_signals():
+        with pytest.raises(stopping.Aborted):
+            stopping.attempt(interrupted)
+        assert stopping.requested() == signal.SIGTERM
+    original = stopping.abortable
+
+    @contextmanager
+    def closing_late():  # the signal arrives as the region closes, before it is cleared
+        with original():
+            yield
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    with stopping.handle_signals():
+        stopping.abortable = closing_late  # type: ignore[assignment]
+        try:
+            assert stopping.attempt(lambda: 7) == 7
+        finally:
+            stopping.abortable = original
+        assert stopping.requested() == signal.SIGTERM
+    with stopping.handle_signals(), pytest.raises(ZeroDivisionError):
+        stopping.attempt(lambda: 1 / 0)

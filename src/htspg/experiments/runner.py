@@ -380,9 +380,10 @@ class GroupRun:
         while self.members:
             k += 1
             streams = [r.rngs["train"].bit_generator.state for r in self.members]
-            try:
-                with stopping.abortable():  # the update writes nothing; its draws are put back
-                    self.state, stats = self.comp.algorithm.iterate(self.state, self.sampler)
+            try:  # the update writes nothing; an abandoned one's draws are put back
+                self.state, stats = stopping.attempt(
+                    lambda: self.comp.algorithm.iterate(self.state, self.sampler)
+                )
             except stopping.Aborted:
                 for run, before in zip(self.members, streams, strict=True):
                     run.rngs["train"].bit_generator.state = before

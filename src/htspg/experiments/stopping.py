@@ -20,6 +20,9 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
+from typing import TypeVar
+
+T = TypeVar("T")
 
 #: the signals that ask for a stop, and the one a parent forwards to its workers
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
@@ -62,6 +65,7 @@ class _State:
         self.signum: int | None = None
         self.abortable = False
         self.aborted = False  # the handler raised _Abort in the current abortable region
+        self.aborts = 0  # how many times the handler has raised _Abort
         self.forward: list[Callable[[], None]] = []
         self.installed = False
 
@@ -87,6 +91,7 @@ def _handle(signum: int, frame: FrameType | None) -> None:
             forward()
     if _state.abortable:
         _state.abortable, _state.aborted = False, True
+        _state.aborts += 1
         raise _Abort
 
 
@@ -152,6 +157,28 @@ class Aborted(Exception):
     """The abortable region was abandoned on a stop request."""
 
 
+def attempt(function: Callable[[], T]) -> T:
+    """``function()`` in an :func:`abortable` region: its value, or :class:`Aborted` when the
+    first signal came before it returned.
+
+    The signal may also land after ``function`` returned, while the region closes (the
+    handler then raises in ``contextlib``'s exit, outside the region's own handling): the work
+    is done and kept, and the stop is left to :func:`requested`.
+    """
+    aborts = _state.aborts
+    done, value = False, None
+    try:
+        with abortable():
+            value = function()
+            done = True
+    except BaseException:
+        if _state.aborts == aborts:
+            raise  # not a stop: the function's own error
+        if not done:
+            raise Aborted from None
+    return value  # type: ignore[return-value]
+
+
 @contextmanager
 def forwarding(forward: Callable[[], None]) -> Iterator[None]:
     """Call ``forward`` when a stop is requested during the block (at once if already)."""
@@ -170,6 +197,7 @@ __all__ = [
     "Aborted",
     "RunStopped",
     "abortable",
+    "attempt",
     "forwarding",
     "handle_signals",
     "install_in_worker",
