@@ -64,7 +64,6 @@ class _State:
     def __init__(self) -> None:
         self.signum: int | None = None
         self.abortable = False
-        self.aborted = False  # the handler raised _Abort in the current abortable region
         self.aborts = 0  # how many times the handler has raised _Abort
         self.forward: list[Callable[[], None]] = []
         self.installed = False
@@ -90,7 +89,7 @@ def _handle(signum: int, frame: FrameType | None) -> None:
         for forward in list(_state.forward):
             forward()
     if _state.abortable:
-        _state.abortable, _state.aborted = False, True
+        _state.abortable = False
         _state.aborts += 1
         raise _Abort
 
@@ -140,17 +139,17 @@ def abortable() -> Iterator[None]:
     if not _state.installed:
         yield
         return
-    _state.abortable, _state.aborted = True, False
+    aborts, _state.abortable = _state.aborts, True
     try:
         yield
     except BaseException:
         # The abort may surface as another exception: raised inside a library's callback it
         # is wrapped (numba's compiled rollout turns it into a SystemError).
-        if _state.aborted:
+        if _state.aborts != aborts:
             raise Aborted from None
         raise
     finally:
-        _state.abortable = _state.aborted = False
+        _state.abortable = False
 
 
 class Aborted(Exception):
