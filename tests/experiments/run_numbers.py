@@ -1,4 +1,5 @@
-"""The numbers of a run, for the tests that stop, kill or starve a run and resume it."""
+"""The numbers of a run, for the tests that stop, kill or starve a run and resume it, and
+an interruption to make such a run with."""
 
 from __future__ import annotations
 
@@ -6,6 +7,38 @@ import csv
 import json
 from pathlib import Path
 from typing import Any
+
+import pytest
+
+from htspg.experiments import runner
+from htspg.experiments.config import TrainConfig
+from htspg.experiments.training import train
+
+
+def train_interrupted(
+    monkeypatch: pytest.MonkeyPatch, config: TrainConfig, out: Path, call: int = 8
+) -> None:
+    """Train ``config`` into ``out``, a KeyboardInterrupt raised instead of the ``call``-th
+    iteration (Ctrl-C in the middle of a run); the real ``runner.build`` is put back after."""
+    real_build = runner.build
+
+    def interrupting_build(cfg: TrainConfig) -> runner.Components:
+        comp = real_build(cfg)
+        iterate, calls = comp.algorithm.iterate, [0]
+
+        def iterate_until_interrupted(state: Any, sampler: Any) -> Any:
+            calls[0] += 1
+            if calls[0] == call:
+                raise KeyboardInterrupt
+            return iterate(state, sampler)
+
+        comp.algorithm.iterate = iterate_until_interrupted  # type: ignore[method-assign]
+        return comp
+
+    monkeypatch.setattr(runner, "build", interrupting_build)
+    with pytest.raises(KeyboardInterrupt):
+        train(config, out, progress=False)
+    monkeypatch.setattr(runner, "build", real_build)
 
 
 def numbers_of_run(folder: Path) -> tuple[list[list[str]], dict[str, Any]]:

@@ -9,9 +9,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from run_numbers import train_interrupted
 
 from htspg.errors import HtspgError
-from htspg.experiments import runfolder, runner
+from htspg.experiments import runfolder
 from htspg.experiments.config import TrainConfig, make_config
 from htspg.experiments.store import load_checkpoint, save_checkpoint
 from htspg.experiments.training import train
@@ -183,28 +184,10 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(
     config = _config(seeds=(0, 1), checkpoint_every=3)
     train(config, tmp_path / "whole", progress=False)
 
-    real_build = runner.build
-
-    def interrupting_build(cfg: TrainConfig) -> runner.Components:
-        comp = real_build(cfg)
-        iterate, calls = comp.algorithm.iterate, [0]
-
-        def iterate_until_interrupted(state: Any, sampler: Any) -> Any:
-            calls[0] += 1
-            if calls[0] == 8:
-                raise KeyboardInterrupt
-            return iterate(state, sampler)
-
-        comp.algorithm.iterate = iterate_until_interrupted  # type: ignore[method-assign]
-        return comp
-
-    monkeypatch.setattr(runner, "build", interrupting_build)
-    with pytest.raises(KeyboardInterrupt):
-        train(config, tmp_path / "parts", progress=False)
+    train_interrupted(monkeypatch, config, tmp_path / "parts")
     _, meta = load_checkpoint(_seed_dir(tmp_path / "parts", 0) / "checkpoint.npz")
     assert meta["iteration"] == 6
     assert not (_seed_dir(tmp_path / "parts", 0) / "summary.json").exists()
-    monkeypatch.setattr(runner, "build", real_build)
     train(config, tmp_path / "parts", progress=False)
     for seed in (0, 1):
         whole, parts = _seed_dir(tmp_path / "whole", seed), _seed_dir(tmp_path / "parts", seed)

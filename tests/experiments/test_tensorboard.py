@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from run_numbers import train_interrupted
 
 from htspg.cli import main
 from htspg.errors import HtspgError
-from htspg.experiments import runner
 from htspg.experiments.config import TrainConfig, make_config
 from htspg.experiments.store import load_checkpoint
 from htspg.experiments.tensorboard import read_scalars, scalar_tag
@@ -114,25 +114,7 @@ def test_a_resumed_run_writes_no_point_twice(
     iterations 7 re-computes are not written again; then extended to 16 iterations."""
     tb, out = tmp_path / "tb", tmp_path / "runs"
     config = _config(tb, checkpoint_every=3)
-    real_build = runner.build
-
-    def interrupting_build(cfg: TrainConfig) -> runner.Components:
-        comp = real_build(cfg)
-        iterate, calls = comp.algorithm.iterate, [0]
-
-        def iterate_until_interrupted(state: Any, sampler: Any) -> Any:
-            calls[0] += 1
-            if calls[0] == 8:
-                raise KeyboardInterrupt
-            return iterate(state, sampler)
-
-        comp.algorithm.iterate = iterate_until_interrupted  # type: ignore[method-assign]
-        return comp
-
-    monkeypatch.setattr(runner, "build", interrupting_build)
-    with pytest.raises(KeyboardInterrupt):
-        train(config, out, progress=False)
-    monkeypatch.setattr(runner, "build", real_build)
+    train_interrupted(monkeypatch, config, out)
     run0 = out / "mario" / "htspg-cauchy" / "seed_0"
     assert load_checkpoint(run0 / "checkpoint.npz")[1]["iteration"] == 6
     written = _events(tensorboard, tb / "mario" / "htspg-cauchy" / "seed_0")
