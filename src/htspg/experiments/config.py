@@ -42,6 +42,8 @@ from htspg.rollout import BACKENDS
 NESTED = ("algo_params", "family_params")
 #: what a checkpoint need not match to be resumed: the seeds, the budget, bookkeeping
 NOT_FINGERPRINTED = ("seeds", "iterations", "checkpoint_every", "max_env_steps", "tensorboard")
+#: the backend of a run folder written before htspg had a compiled rollout (no "backend" key)
+EARLIER_BACKEND = "numpy"
 
 
 @dataclass(frozen=True)

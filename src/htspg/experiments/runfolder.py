@@ -27,7 +27,13 @@ from htspg.atomic import NO_ROOM, make_dirs, write_error
 from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
-from htspg.experiments.config import TrainConfig, make_config, make_policy, run_fields
+from htspg.experiments.config import (
+    EARLIER_BACKEND,
+    TrainConfig,
+    make_config,
+    make_policy,
+    run_fields,
+)
 from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import params_class, trainer_name
 from htspg.experiments.store import (
@@ -164,7 +170,7 @@ def config_from_json(raw: dict[str, Any]) -> TrainConfig:
     """The config of a ``config.json``: the nested form, or the flat one of htspg 0.1 (whose
     every hyperparameter sat at the top level, those of other algorithms included)."""
     values = {OLD_NAMES.get(k, k): v for k, v in raw.items() if k not in RECORD_KEYS}
-    values.setdefault("backend", "numpy")  # written before the compiled rollout existed
+    values.setdefault("backend", EARLIER_BACKEND)
     env, algo, policy = values.pop("env"), values.pop("algo"), values.pop("policy")
     if "algo_params" not in values:  # flat: keep what this algorithm and family take
         from htspg.distributions import family_params

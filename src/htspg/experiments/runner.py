@@ -25,7 +25,7 @@ from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments import stopping
-from htspg.experiments.config import TrainConfig, fingerprint_diff, make_policy
+from htspg.experiments.config import EARLIER_BACKEND, TrainConfig, fingerprint_diff, make_policy
 from htspg.experiments.evaluation import evaluate_modes
 from htspg.experiments.runfolder import (
     MODE_STREAMS,
@@ -266,7 +266,7 @@ def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> N
             "be resumed: run with --restart to start over, or use another --out (its finished "
             "runs can still be evaluated and plotted)"
         )
-    old = {"backend": "numpy", **old}  # written before the compiled rollout existed
+    old = {"backend": EARLIER_BACKEND, **old}
     if old != new:
         diff = fingerprint_diff(old, new)
         if diff == ["backend"]:
