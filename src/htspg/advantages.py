@@ -1,13 +1,19 @@
-"""Advantage estimates for the trust-region baselines (docs/design.md §4 ``trpo``, ``logo``).
+"""Advantage estimates for the trust-region baselines (docs/design.md §4 ``trpo``, ``logo``),
+and the learned state-value baseline of HT-SPG's and RPG's ``+ baseline`` variant.
 
 Generalized advantage estimation (Schulman et al. 2016) over trajectories laid out one after
 another, and a value network V_w(s) fitted to the GAE returns by L-BFGS with an L2 penalty,
 as LOGO's TRPO does (25 iterations, penalty 1e-3 ‖w‖²). The value network is an
 :class:`~htspg.policies.MLPLocation` with one output, so its weights are one flat array per
 seed, like θ, and live in the algorithm's checkpointed state.
+
+:class:`StateBaseline` fits the same network to eq. 9's random-horizon returns and hands the
+estimator b(s) = V_w(s) (docs/design.md §3, "A learned baseline").
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import scipy.optimize
@@ -16,6 +22,7 @@ import torch
 from numpy.typing import NDArray
 
 from htspg.policies import MLPLocation
+from htspg.rollout import Batch
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -100,3 +107,53 @@ class ValueFunction:
             options={"maxiter": iterations},
         )
         return np.asarray(result.x, dtype=np.float64)
+
+
+def random_horizon_returns(batch: Batch, gamma: float) -> Array:
+    """``Σ_{t' ≥ t} γ^{(t'−t)/2} r_{t'}`` within each trajectory, at every step: the return
+    from step t under eq. 9's random horizon. Given s_t (and T ≥ t) the remaining horizon is
+    again Geom(1 − γ^½), so its mean is V(s_t) = E Σ_j γ^j r_{t+j}: the baseline's target."""
+    return batch.reward_to_go(np.sqrt(gamma)) / np.sqrt(gamma) ** batch.t.astype(np.float64)
+
+
+class StateBaseline:
+    """b(s) = V_w(s), one value network per seed, for eq. 9's reward-to-go.
+
+    Its weights are the algorithm's state key ``baseline`` (``[S, P]``; ``[S, 0]`` until the
+    first iteration draws them from each seed's training stream, as the network's size
+    depends on the task). The weights an iteration uses were fitted on earlier iterations'
+    batches only (:meth:`fit` runs after the gradient), so b never depends on the actions it
+    is subtracted against, and the estimate stays unbiased.
+    """
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...]) -> None:
+        self.value = ValueFunction(obs_dim, hidden)
+
+    def ensure(self, weights: Array, rngs: list[np.random.Generator]) -> Array:
+        """``weights``, or, before the first iteration (no columns yet), fresh ones from
+        each seed's generator."""
+        if weights.shape[1]:
+            return weights
+        return np.stack([self.value.initial_params(rng) for rng in rngs])
+
+    def values(self, weights: Array, batch: Batch) -> Array:
+        """b(s_t) at every step of ``batch``, each seed's steps under its own weights."""
+        out = np.empty(batch.env_steps)
+        for s, steps in enumerate(batch.seed_slices()):
+            out[steps] = self.value.predict(weights[s], batch.obs[steps])
+        return out
+
+    def bind(self, weights: Array) -> Callable[[Batch], Array]:
+        """b(s_t) of a batch under ``weights``, fixed for an iteration (before any of its
+        batches is drawn), as :meth:`htspg.algorithms.Sampler.gradient` takes it."""
+        return lambda batch: self.values(weights, batch)
+
+    def fit(self, weights: Array, batch: Batch, gamma: float) -> Array:
+        """Each seed's weights refitted (from the current ones, L-BFGS as :meth:`ValueFunction.fit`)
+        to its steps' :func:`random_horizon_returns`: the baseline of the next iteration."""
+        target = random_horizon_returns(batch, gamma)
+        fitted = weights.copy()
+        for s, steps in enumerate(batch.seed_slices()):
+            if steps.stop > steps.start:
+                fitted[s] = self.value.fit(weights[s], batch.obs[steps], target[steps])
+        return fitted

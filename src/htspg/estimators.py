@@ -88,9 +88,21 @@ def _linear_score_weighted_sum(
     return grad
 
 
-def random_horizon_gradient(policy: Policy, theta: Array, batch: Batch, gamma: float) -> Array:
-    """The unbiased estimate of ∇J(θ) of eq. 9, per seed, from random-horizon trajectories."""
-    return score_weighted_sum(policy, theta, batch, batch.reward_to_go(np.sqrt(gamma)))
+def random_horizon_gradient(
+    policy: Policy, theta: Array, batch: Batch, gamma: float, baseline: Array | None = None
+) -> Array:
+    """The unbiased estimate of ∇J(θ) of eq. 9, per seed, from random-horizon trajectories.
+
+    With ``baseline`` — b(s_t) at every step — the weight of ∇log π(a_t|s_t) becomes
+    Σ_{t'≥t} γ^{t'/2} r_{t'} − γ^{t/2} b(s_t). That stays unbiased when b is a function of
+    the state that does not depend on this batch's actions: step t is played with
+    probability γ^{t/2} whatever a_t is, and E[∇log π(a_t|s_t) | s_t] = 0. γ^{t/2} b(s_t)
+    is on the scale of the reward-to-go, whose mean given s_t is γ^{t/2} V(s_t).
+    """
+    weight = batch.reward_to_go(np.sqrt(gamma))
+    if baseline is not None:
+        weight = weight - np.sqrt(gamma) ** batch.t.astype(np.float64) * baseline
+    return score_weighted_sum(policy, theta, batch, weight)
 
 
 def gpomdp_gradient(policy: Policy, theta: Array, batch: Batch, gamma: float) -> Array:

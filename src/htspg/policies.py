@@ -176,6 +176,79 @@ class MLPLocation(Location):
         return location
 
 
+#: standardized observations are clipped to ±this (Stable-Baselines3's VecNormalize default)
+NORMALIZED_CLIP = 10.0
+#: added to the variance under the square root (VecNormalize's ε)
+NORMALIZED_EPS = 1e-8
+
+
+class NormalizedLocation(Location):
+    """μ_θ(s) = inner(clip((s − m)/√(v + ε), ±10)): another location on observations
+    standardized by running statistics (the ``obs_norm`` option, docs/design.md §2).
+
+    The statistics of each seed — the mean m, the variance v (one per observation entry) and
+    the count n of observations merged so far — are the last ``2·obs_dim + 1`` entries of
+    its parameters, so they are checkpointed, written to summary.json and evaluated with θ.
+    They are not learned: the location reads them detached, so their gradient is 0 and every
+    update rule leaves them where they are; :meth:`observe` merges new observations into
+    them. Before any observation m = 0, v = 1, n = 0.
+    """
+
+    def __init__(self, inner: Location) -> None:
+        self.inner = inner
+        self.obs_dim, self.act_dim = inner.obs_dim, inner.act_dim
+        self.num_params = inner.num_params + 2 * inner.obs_dim + 1
+
+    def initial_params(self, rng: np.random.Generator) -> Array:
+        """The inner location's (drawn from ``rng`` as without normalization), m = 0, v = 1,
+        n = 0."""
+        d = self.obs_dim
+        return np.concatenate([self.inner.initial_params(rng), np.zeros(d), np.ones(d), [0.0]])
+
+    def statistics(self, theta: Array) -> tuple[Array, Array, Array]:
+        """Each seed's mean ``[S, obs_dim]``, variance ``[S, obs_dim]`` and count ``[S]``."""
+        n, d = self.inner.num_params, self.obs_dim
+        return theta[:, n : n + d], theta[:, n + d : n + 2 * d], theta[:, n + 2 * d]
+
+    def torch_location(
+        self, theta: torch.Tensor, obs: torch.Tensor, seed: IntArray
+    ) -> torch.Tensor:
+        """The inner location on the standardized rows; the statistics are detached."""
+        n, d = self.inner.num_params, self.obs_dim
+        index = torch.from_numpy(seed)
+        stats = theta[:, n:].detach()[index]
+        x = (obs - stats[:, :d]) / torch.sqrt(stats[:, d : 2 * d] + NORMALIZED_EPS)
+        x = x.clamp(-NORMALIZED_CLIP, NORMALIZED_CLIP)
+        return self.inner.torch_location(theta[:, :n], x, seed)
+
+    def numpy_location(self, theta: Array) -> NumpyLocation:
+        """The inner location's numpy form on the standardized rows."""
+        inner = self.inner.numpy_location(theta[:, : self.inner.num_params])
+        mean, var, _ = self.statistics(theta)
+        scale = np.sqrt(var + NORMALIZED_EPS)
+        return lambda obs, seed: inner(
+            np.clip((obs - mean[seed]) / scale[seed], -NORMALIZED_CLIP, NORMALIZED_CLIP), seed
+        )
+
+    def observe(self, theta: Array, obs: Array, seed: IntArray) -> Array:
+        """``theta`` with each seed's statistics merged with its rows of ``obs`` (Chan et al.'s
+        parallel form of Welford's update, exact for any split of the data into batches)."""
+        out = theta.copy()
+        mean, var, count = (np.array(x, dtype=np.float64) for x in self.statistics(theta))
+        for s in range(len(theta)):
+            rows = obs[seed == s]
+            if not len(rows):
+                continue
+            k = len(rows)
+            delta = rows.mean(0) - mean[s]
+            total = count[s] + k
+            m2 = var[s] * count[s] + rows.var(0) * k + delta**2 * count[s] * k / total
+            mean[s], var[s], count[s] = mean[s] + delta * k / total, m2 / total, total
+        n, d = self.inner.num_params, self.obs_dim
+        out[:, n : n + d], out[:, n + d : n + 2 * d], out[:, n + 2 * d] = mean, var, count
+        return out
+
+
 @dataclass
 class Policy:
     """π_θ(a|s) = family(location μ_θ(s), scale σ).
@@ -214,6 +287,23 @@ class Policy:
     def _split(self, theta):  # type: ignore[no-untyped-def]
         n = self.location.num_params
         return theta[:, :n], (theta[:, n:] if self.learn_scale else None)
+
+    def observe(self, theta: Array, obs: Array, seed: IntArray) -> Array:
+        """``theta[S, d]`` with the observation statistics of a standardizing location merged
+        with ``obs`` (row ``i`` of seed ``seed[i]``); unchanged for any other location."""
+        if not isinstance(self.location, NormalizedLocation):
+            return theta
+        n = self.location.num_params
+        out = theta.copy()
+        out[:, :n] = self.location.observe(theta[:, :n], obs, seed)
+        return out
+
+    def learned_params(self, theta: Array) -> Array:
+        """``theta[S, d]`` without a standardizing location's statistics (what updates move)."""
+        if not isinstance(self.location, NormalizedLocation):
+            return theta
+        inner, n = self.location.inner.num_params, self.location.num_params
+        return np.concatenate([theta[:, :inner], theta[:, n:]], axis=1)
 
     def numpy_scale(self, theta: Array) -> Array:
         """σ of every seed, ``[S, act_dim]``."""

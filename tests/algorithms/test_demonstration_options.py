@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from htspg.envs.base import Array, Transition
 from htspg.errors import HtspgError
 from htspg.experiments.config import make_config
 from htspg.guidance import Guidance, GuidanceSettings
-from htspg.imitation import behaviour_clone, demo_log_likelihood
+from htspg.imitation import behaviour_clone, clone, demo_log_likelihood, held_out_episodes
 from htspg.policies import MLPLocation, Policy
 
 
@@ -230,3 +231,124 @@ def test_bc_warm_start_changes_the_initial_parameters(tmp_path: Path) -> None:
         train(config, tmp_path / str(warm), progress=False)
         rows[warm] = read_progress(next((tmp_path / str(warm)).rglob("progress.csv")))[0]
     assert rows[True]["theta_norm"] != rows[False]["theta_norm"]
+
+
+def _old_behaviour_clone(policy: Policy, theta0: Array, demos: Demonstrations) -> Array:
+    """The fixed-steps warm start as htspg wrote it before the converged mode (300 steps)."""
+    import torch
+
+    action = np.clip(demos.action, -1.0, 1.0)
+    obs_t, action_t = torch.from_numpy(demos.obs), torch.from_numpy(action)
+    theta = torch.tensor(theta0, dtype=torch.float64, requires_grad=True)
+    optimizer = torch.optim.Adam([theta], lr=1e-3)
+    rows = np.zeros(len(obs_t), dtype=np.int64)
+    for _ in range(300):
+        optimizer.zero_grad()
+        (-policy.log_prob(theta[None], obs_t, action_t, rows).mean()).backward()
+        optimizer.step()
+    return theta.detach().numpy().copy()
+
+
+def _shifted_demonstrations() -> Demonstrations:
+    """Three 150-step episodes: the first two act a = −0.8 s, the held-out third a = −0.3 s,
+    so the held-out log-likelihood peaks on the way and then falls."""
+    rng = np.random.default_rng(4)
+    obs = rng.uniform(-1, 1, size=(450, 2))
+    action = -0.8 * obs
+    action[300:] = -0.3 * obs[300:]
+    zeros = np.zeros(450)
+    return Demonstrations(obs, action, zeros, zeros, zeros, np.array([150, 150, 150]))
+
+
+def _episodes(demos: Demonstrations, keep: list[int]) -> Demonstrations:
+    episode = np.repeat(np.arange(demos.episodes), demos.episode_length)
+    rows = np.isin(episode, keep)
+    pick = lambda x: x[rows]  # noqa: E731
+    return Demonstrations(
+        pick(demos.obs), pick(demos.action), pick(demos.reward), pick(demos.dense_reward),
+        pick(demos.x_position), demos.episode_length[keep],
+    )  # fmt: skip
+
+
+def test_the_fixed_steps_warm_start_is_unchanged() -> None:
+    """bc_holdout = 0 (the default) is the old warm start exactly: 300 Adam steps on every
+    demonstration step, the last parameters; its record says so."""
+    task = DenseReach()
+    policy = _policy(task, learn_scale=True)
+    demos = _reach_demonstrations()
+    theta0 = _theta0(policy, (0,))[0]
+    fit = clone(policy, theta0, demos, 300)
+    np.testing.assert_array_equal(fit.theta, _old_behaviour_clone(policy, theta0, demos))
+    np.testing.assert_array_equal(behaviour_clone(policy, theta0, demos), fit.theta)
+    assert (fit.steps_run, fit.best_step, fit.holdout) == (300, 300, None)
+    assert fit.train.steps == 400 and fit.train.episodes == [0, 1]
+    assert fit.train.log_likelihood == pytest.approx(demo_log_likelihood(policy, fit.theta, demos))
+
+
+def test_held_out_episodes_are_the_last_whole_ones() -> None:
+    """round(fraction × E) episodes, at least one, never all; none for 0; one episode alone
+    cannot be split."""
+    assert held_out_episodes(5, 0.0) == []
+    assert held_out_episodes(5, 0.2) == [4]
+    assert held_out_episodes(5, 0.01) == [4]
+    assert held_out_episodes(5, 0.5) == [3, 4]
+    assert held_out_episodes(5, 0.99) == [1, 2, 3, 4]
+    with pytest.raises(HtspgError, match="bc_holdout=0.2 needs at least 2 demonstration"):
+        held_out_episodes(1, 0.2)
+
+
+def test_the_converged_warm_start_keeps_the_best_held_out_parameters() -> None:
+    """With a held-out episode: Adam on the other episodes only (the fixed-steps fit of those
+    episodes, step for step), stopped ``patience`` steps after the best held-out
+    log-likelihood, and the parameters of that step kept and recorded."""
+    task = DenseReach()
+    policy = _policy(task, learn_scale=False)
+    demos = _shifted_demonstrations()
+    theta0 = _theta0(policy, (0,))[0]
+    fit = clone(policy, theta0, demos, steps=3000, holdout=0.3, patience=25, lr=1e-2)
+    assert fit.holdout is not None and fit.holdout.episodes == [2]
+    assert fit.train.episodes == [0, 1] and fit.train.steps == 300
+    assert 0 < fit.best_step < fit.steps_run == fit.best_step + 25 < 3000  # stopped early
+    train_only, held = _episodes(demos, [0, 1]), _episodes(demos, [2])
+    at = {k: behaviour_clone(policy, theta0, train_only, k, 1e-2) for k in range(fit.steps_run + 1)}
+    np.testing.assert_array_equal(fit.theta, at[fit.best_step])
+    held_ll = {k: demo_log_likelihood(policy, th, held) for k, th in at.items()}
+    assert max(held_ll.values()) == held_ll[fit.best_step] == fit.holdout.log_likelihood
+    # the fit went on improving the training episodes, but not the held-out one
+    assert demo_log_likelihood(policy, at[fit.steps_run], train_only) > fit.train.log_likelihood
+    rows = np.zeros(150, dtype=np.int64)
+    mean = policy.numpy_mean_action(fit.theta[None], held.obs, rows)
+    assert fit.holdout.mse == pytest.approx(np.mean((mean - held.action) ** 2))
+    record = json.loads(json.dumps(fit.record(holdout=0.3)))
+    assert record["best_step"] == fit.best_step and record["holdout"]["episodes"] == [2]
+
+
+def test_bc_warm_start_to_convergence_is_recorded_and_is_iteration_0(tmp_path: Path) -> None:
+    """`train` with ``bc_holdout`` writes each seed's fit to bc.json (the held-out episode,
+    log-likelihoods, MSEs, steps run and kept), and iteration 0 of progress.csv is the
+    evaluation of that warm-start policy, in both modes."""
+    from htspg.experiments.runner import build
+    from htspg.experiments.store import read_progress
+    from htspg.experiments.training import train
+
+    common = dict(
+        iterations=1, batch_size=1, hidden=(8,), eval_every=1, eval_episodes=1,
+        final_eval_episodes=1, bc_warm_start=True, bc_steps=60, bc_holdout=0.2, bc_patience=5,
+    )  # fmt: skip
+    config = make_config("hopper", "htspg", "cauchy", **common)
+    train(config, tmp_path, progress=False)
+    folder = next(tmp_path.rglob("seed_0"))
+    record = json.loads((folder / "bc.json").read_text())
+    assert record["holdout"]["episodes"] == [4] and record["train"]["episodes"] == [0, 1, 2, 3]
+    assert (record["max_steps"], record["holdout"]["steps"]) == (60, 702)
+    assert 0 <= record["best_step"] <= record["steps_run"] <= 60
+    comp = build(config)
+    theta0 = comp.policy.initial_params(np.random.Generator(np.random.PCG64(
+        np.random.SeedSequence(0).spawn(6)[0])))  # fmt: skip
+    assert comp.demonstrations is not None
+    fit = clone(comp.policy, theta0, comp.demonstrations, 60, 0.2, 5)
+    assert record["best_step"] == fit.best_step
+    row0 = read_progress(folder / "progress.csv")[0]
+    assert row0["iteration"] == 0 and row0["env_steps"] == 0
+    assert row0["theta_norm"] == float(np.linalg.norm(fit.theta))
+    assert row0["eval_episode_length"] is not None and row0["eval_det_episode_length"] is not None

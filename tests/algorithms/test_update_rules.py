@@ -137,10 +137,15 @@ class ScriptedSampler:
         """A fresh stand-in for ξ's reset states and noise under xi's horizons."""
         return self.draw()
 
-    def estimate(self, theta: np.ndarray, xi: object) -> GradientEstimate:
+    def estimate(self, theta: np.ndarray, xi: object, baseline: object = None) -> GradientEstimate:
         """The next scripted estimate; records θ (copied) and ξ."""
+        assert baseline is None  # the scripted estimates are of the plain eq. 9
         self.calls.append((theta.copy(), xi))
         return GradientEstimate(self.grads.pop(0), self.batches.pop(0))
+
+    def observe(self, theta: np.ndarray, batch: Batch) -> np.ndarray:
+        """θ unchanged: the scripted policy keeps no observation statistics."""
+        return theta
 
 
 S, B = 2, 2

@@ -233,6 +233,42 @@ def test_a_run_from_before_the_compiled_rollout_resumes_on_the_numpy_path(tmp_pa
     assert _without_wall(_progress(resumed)[1]) == _without_wall(_progress(whole)[1])
 
 
+def _as_written_before_the_fair_hopper_options(seed_dir: Path) -> None:
+    """Strip a seed folder's checkpoint fingerprint and config.json of every field added
+    since run folders existed (config.EARLIER_VALUES, EARLIER_ALGO_VALUES), as an older
+    htspg wrote them."""
+    from htspg.experiments.config import EARLIER_ALGO_VALUES, EARLIER_VALUES
+
+    ckpt = seed_dir / "checkpoint.npz"
+    arrays, meta = load_checkpoint(ckpt)
+    config = json.loads((seed_dir / "config.json").read_text())
+    for values in (meta["fingerprint"], config):
+        for key in EARLIER_VALUES:
+            values.pop(key)
+        for key in EARLIER_ALGO_VALUES:
+            values["algo_params"].pop(key, None)
+    save_checkpoint(ckpt, arrays, meta)
+    (seed_dir / "config.json").write_text(json.dumps(config))
+
+
+def test_a_run_from_before_the_later_options_resumes_identically(tmp_path: Path) -> None:
+    """A checkpoint and config.json without the fields added later (the optimizer, the
+    guidance schedule, the baseline, observation normalization, the converged BC; the
+    backend played as numpy) resume under today's defaults to the numbers of an
+    uninterrupted run, and the folder still reads as the same configuration."""
+    train(_config(iterations=5, backend="numpy"), tmp_path, progress=False)
+    seed_dir = _seed_dir(tmp_path, 0)
+    _as_written_before_the_fair_hopper_options(seed_dir)
+    assert runfolder.read_config(seed_dir).fingerprint() == _config(backend="numpy").fingerprint()
+    train(_config(iterations=8, backend="numpy"), tmp_path, progress=False)
+    train(_config(iterations=8, backend="numpy"), tmp_path / "whole", progress=False)
+    resumed, whole = _seed_dir(tmp_path, 0), _seed_dir(tmp_path / "whole", 0)
+    assert _without_wall(_progress(resumed)[1]) == _without_wall(_progress(whole)[1])
+    assert _summary(resumed) == _summary(whole)
+    with pytest.raises(HtspgError, match=r"differs in: algo_params.baseline\b"):
+        train(_config(iterations=10, backend="numpy", baseline=True), tmp_path, progress=False)
+
+
 def test_checkpoint_beyond_the_budget_is_refused(tmp_path: Path) -> None:
     """A checkpoint at iteration 6 cannot be 'resumed' with --iterations 4."""
     train(_config(iterations=6), tmp_path, progress=False)

@@ -8,6 +8,7 @@ leading seed axis, so it can be checkpointed) and an :class:`IterationStats`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
@@ -25,6 +26,8 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 State = dict[str, Array]
+#: b(s_t) at every step of a batch, from a baseline fixed before the batch was drawn
+Baseline = Callable[[Batch], Array]
 
 
 @dataclass
@@ -61,6 +64,12 @@ class Sampler:
             return draw_noise(self.task, self.policy.family, self.rngs, size, horizon=horizon)
         return draw_noise(self.task, self.policy.family, self.rngs, size, gamma=self.gamma)
 
+    def observe(self, theta: Array, batch: Batch) -> Array:
+        """``theta`` with an ``obs_norm`` location's observation statistics merged with the
+        observations of ``batch`` (a training batch), each seed's with its own; ``theta``
+        itself for any other policy."""
+        return self.policy.observe(theta, batch.obs, batch.seed)
+
     def redraw(self, xi: RolloutNoise) -> RolloutNoise:
         """Fresh reset states and action noise for the trajectories of ``xi``, keeping their
         horizons T (HT-SPG's independent-batches ablation: Algorithm 1 line 2 samples both
@@ -73,14 +82,20 @@ class Sampler:
         """The trajectories of ``xi`` played under ``theta``."""
         return rollout(self.task, self.policy, theta, xi, self.backend)
 
-    def estimate(self, theta: Array, xi: RolloutNoise) -> GradientEstimate:
+    def estimate(
+        self, theta: Array, xi: RolloutNoise, baseline: Baseline | None = None
+    ) -> GradientEstimate:
         """Play ``xi`` under ``theta`` and return the eq. 9 gradient of every seed."""
-        return self.gradient(theta, self.sample(theta, xi))
+        return self.gradient(theta, self.sample(theta, xi), baseline)
 
-    def gradient(self, theta: Array, batch: Batch) -> GradientEstimate:
+    def gradient(
+        self, theta: Array, batch: Batch, baseline: Baseline | None = None
+    ) -> GradientEstimate:
         """The eq. 9 gradient of every seed from ``batch`` (whose rewards may carry a
-        guidance term), checked finite."""
-        grad = random_horizon_gradient(self.policy, theta, batch, self.gamma)
+        guidance term), checked finite; with ``baseline``, b(s_t) of the batch's steps is
+        subtracted from their reward-to-go."""
+        values = None if baseline is None else baseline(batch)
+        grad = random_horizon_gradient(self.policy, theta, batch, self.gamma, values)
         check_finite("gradient estimate", grad)
         return GradientEstimate(grad, batch)
 
@@ -128,6 +143,9 @@ class Algorithm(ABC):
     """
 
     name: ClassVar[str]
+    #: whether the update rule merges each training batch into an ``obs_norm`` location's
+    #: observation statistics (HT-SPG and RPG)
+    updates_observation_stats: ClassVar[bool] = False
 
     def needs_demonstrations(self) -> bool:
         """Whether :attr:`Sampler.demonstrations` must be given (LOGO, guided HT-SPG)."""

@@ -4,8 +4,15 @@ With ``guidance > 0`` (HT-SPG with demonstrations), the return of the eq. 9 esti
 LOGO-style guidance term (:mod:`htspg.guidance`): each step's reward becomes
 ``r + w_k·(−log D(s, a))``, D a discriminator trained as LOGO's (one Adam step an iteration,
 batch pairs labelled 1, demonstration pairs 0), and the weight w_k follows LOGO's δ schedule
-from ``w_0 = guidance`` with LOGO's settings. Both batches of the coupled pair are scored with
-the same D and weight, so the pair stays coupled.
+from ``w_0 = guidance`` with LOGO's settings (or, ``guidance_schedule="constant"``, stays
+w_0). Both batches of the coupled pair are scored with the same D and weight, so the pair
+stays coupled.
+
+The labelled variants beside Algorithm 1 (docs/design.md §4), each off by default:
+``optimizer="adam"`` (Adam's step on g_k), ``baseline`` (a learned b(s) subtracted from
+eq. 9's reward-to-go, :class:`~htspg.advantages.StateBaseline`), the constant guidance
+weight, and the run-level ``obs_norm`` (a location on standardized observations, whose
+statistics this rule updates from the θ_k batch after each step).
 """
 
 from __future__ import annotations
@@ -15,9 +22,11 @@ from typing import ClassVar
 
 import numpy as np
 
+from htspg.advantages import StateBaseline
 from htspg.algorithms.base import (
     Algorithm,
     Array,
+    Baseline,
     IterationStats,
     Sampler,
     State,
@@ -26,11 +35,19 @@ from htspg.algorithms.base import (
 from htspg.errors import HtspgError
 from htspg.estimators import GradientEstimate
 from htspg.guidance import STATE_KEYS, Guidance, GuidanceSettings, guidance_state
-from htspg.params import check_choice, check_interval, check_nonnegative, check_positive
+from htspg.params import (
+    check_choice,
+    check_interval,
+    check_layers,
+    check_nonnegative,
+    check_positive,
+)
 from htspg.rollout import Batch
 
 #: the steps of eq. 14 HT-SPG can take (``optimizer``)
 OPTIMIZERS = ("sgd", "adam")
+#: how the guidance weight w_k moves (``guidance_schedule``)
+GUIDANCE_SCHEDULES = ("logo", "constant")
 
 
 def htspg_direction(g_prev: Array, grad_now: Array, grad_prev: Array, beta: float) -> Array:
@@ -81,15 +98,29 @@ class HTSPG(Algorithm):
     """the step of eq. 14: sgd (θ += η g_k, Algorithm 1) or adam (θ += η m̂/(√v̂ + ε), Adam's
     moments of g_k with torch's β = 0.9, 0.999 and ε = 1e-8: a labelled variant, not the
     paper's algorithm)"""
+    guidance_schedule: str = "logo"
+    """how the guidance weight moves: logo (LOGO's δ schedule from w_0, which decays it
+    whenever the batch return beats its recent mean) or constant (w_k = w_0 throughout: a
+    labelled variant)"""
+    baseline: bool = False
+    """subtract a learned state-value baseline γ^{t/2} V_w(s_t) from eq. 9's reward-to-go,
+    both batches of the pair, V_w refitted after each step on the θ_k batch, so a batch never
+    trained the baseline it is corrected by (unbiased; a labelled variant)"""
+    baseline_hidden: tuple[int, ...] = (64, 64)
+    """hidden layers of the baseline's value network V_w (tanh)"""
 
     name: ClassVar[str] = "htspg"
+    updates_observation_stats: ClassVar[bool] = True
     _guidance: Guidance | None = field(default=None, init=False, repr=False, compare=False)
+    _baseline: StateBaseline | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_positive("lr", self.lr)
         check_interval("beta", self.beta, 0.0, 1.0, "(]")
         check_nonnegative("guidance", self.guidance, "no guidance term")
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
+        check_choice("guidance_schedule", self.guidance_schedule, GUIDANCE_SCHEDULES)
+        check_layers("baseline_hidden", self.baseline_hidden)
 
     def needs_demonstrations(self) -> bool:
         """With a guidance term: its discriminator learns from the demonstrations."""
@@ -108,7 +139,15 @@ class HTSPG(Algorithm):
         if self.optimizer == "adam":
             moments = {"adam_m": np.zeros_like(theta0), "adam_v": np.zeros_like(theta0)}
             state.update(moments, adam_t=np.zeros(len(theta0)))
+        if self.baseline:  # V_w's weights are drawn on the first iteration, once the task is known
+            state["baseline"] = np.zeros((len(theta0), 0))
         return state
+
+    def _state_baseline(self, sampler: Sampler) -> StateBaseline:
+        """The baseline's value network for this run's task, built once."""
+        if self._baseline is None:
+            self._baseline = StateBaseline(sampler.task.obs_dim, self.baseline_hidden)
+        return self._baseline
 
     def _guide(self, sampler: Sampler) -> Guidance:
         """The guidance of this run's task and demonstrations, built once."""
@@ -129,7 +168,10 @@ class HTSPG(Algorithm):
         average_return = now.per_seed(now.episode_return)
         rewards = {id(b): b.reward.copy() for b in (now, prev)}
         for s in range(len(new["theta"])):
-            weight = guide.schedule(new, s, "weight", float(average_return[s]))
+            if self.guidance_schedule == "constant":
+                weight = float(new["weight"][s])  # w_0, whatever the returns do
+            else:
+                weight = guide.schedule(new, s, "weight", float(average_return[s]))
             for b in (now, prev):
                 steps = b.seed_slices()[s]
                 pairs = guide.pairs(b.obs[steps], b.action[steps])
@@ -139,23 +181,36 @@ class HTSPG(Algorithm):
             new["iteration"][s] += 1
         return new, replace(now, reward=rewards[id(now)]), replace(prev, reward=rewards[id(prev)])
 
-    def iterate(self, state: State, sampler: Sampler) -> tuple[State, IterationStats]:
-        """Two batches, the tracked direction of eq. 13, the step of eq. 14."""
+    def estimates(
+        self, state: State, sampler: Sampler, baseline: Baseline | None
+    ) -> tuple[GradientEstimate, GradientEstimate, Batch, State]:
+        """ĝ(θ_k) and ĝ(θ_{k-1}) from one pair of batches (eq. 9 and 15), the batch at θ_k as
+        the estimate used it (its rewards guided, if guidance is on) and the guidance state."""
         xi = sampler.draw()
         xi_prev = sampler.redraw(xi) if self.independent_batches else xi
-        extra: State = {}
-        if self.guidance:
-            now_batch = sampler.sample(state["theta"], xi)
-            guided, now_batch_g, prev_batch_g = self.guided_batches(
-                state, sampler, now_batch, sampler.sample(state["theta_prev"], xi_prev)
-            )
-            extra = {k: guided[k] for k in (*STATE_KEYS, "weight")}
-            now = sampler.gradient(state["theta"], now_batch_g)
-            prev = sampler.gradient(state["theta_prev"], prev_batch_g)
-            now = GradientEstimate(now.grad, now_batch)  # curves report the task's reward
-        else:
-            now = sampler.estimate(state["theta"], xi)
-            prev = sampler.estimate(state["theta_prev"], xi_prev)
+        if not self.guidance:
+            now = sampler.estimate(state["theta"], xi, baseline)
+            prev = sampler.estimate(state["theta_prev"], xi_prev, baseline)
+            return now, prev, now.batch, {}
+        now_batch = sampler.sample(state["theta"], xi)
+        guided, now_batch_g, prev_batch_g = self.guided_batches(
+            state, sampler, now_batch, sampler.sample(state["theta_prev"], xi_prev)
+        )
+        extra = {k: guided[k] for k in (*STATE_KEYS, "weight")}
+        now = sampler.gradient(state["theta"], now_batch_g, baseline)
+        prev = sampler.gradient(state["theta_prev"], prev_batch_g, baseline)
+        now = GradientEstimate(now.grad, now_batch)  # curves report the task's reward
+        return now, prev, now_batch_g, extra
+
+    def iterate(self, state: State, sampler: Sampler) -> tuple[State, IterationStats]:
+        """Two batches, the tracked direction of eq. 13, the step of eq. 14."""
+        baseline, extra = None, {}
+        if self.baseline:  # this iteration's b: fitted on earlier batches only
+            network = self._state_baseline(sampler)
+            weights = network.ensure(state["baseline"], sampler.rngs)
+            baseline = network.bind(weights)
+        now, prev, used, guided = self.estimates(state, sampler, baseline)
+        extra.update(guided)
         g = htspg_direction(state["tracking"], now.grad, prev.grad, self.beta)
         stats = IterationStats(
             env_steps=now.batch.steps_per_seed() + prev.batch.steps_per_seed(),
@@ -167,11 +222,11 @@ class HTSPG(Algorithm):
         step = g
         if self.optimizer == "adam":
             step, moments = adam_direction(state, g)
-            extra = {**extra, **moments}
-        new_state = {
-            "theta": state["theta"] + self.lr * step,
-            "theta_prev": state["theta"],
-            "tracking": g,
-            **extra,
-        }
-        return new_state, stats
+            extra.update(moments)
+        if self.baseline:  # refitted after the gradient: the next iteration's b
+            extra["baseline"] = network.fit(weights, used, sampler.gamma)
+        # obs_norm: the θ_k batch joins the statistics, which both batches of the next pair
+        # then share (no update moves them: their entries of g are 0); else θ as it is
+        theta = sampler.observe(state["theta"] + self.lr * step, now.batch)
+        theta_prev = sampler.observe(state["theta"], now.batch)
+        return {"theta": theta, "theta_prev": theta_prev, "tracking": g, **extra}, stats

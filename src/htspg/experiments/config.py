@@ -35,7 +35,7 @@ from htspg.params import (
     check_positive,
     params_of,
 )
-from htspg.policies import Policy, make_location
+from htspg.policies import NormalizedLocation, Policy, make_location
 from htspg.rollout import BACKENDS
 
 #: the fields that hold the nested parameters rather than a run-level value
@@ -44,6 +44,23 @@ NESTED = ("algo_params", "family_params")
 NOT_FINGERPRINTED = ("seeds", "iterations", "checkpoint_every", "max_env_steps", "tensorboard")
 #: the backend of a run folder written before htspg had a compiled rollout (no "backend" key)
 EARLIER_BACKEND = "numpy"
+#: run-level fields added after run folders existed, each with the value that reproduces what
+#: a run written before it did: a checkpoint whose fingerprint lacks the key, or a config.json
+#: without it, is read with this value (so an old run folder resumes, and reads, unchanged)
+EARLIER_VALUES: dict[str, Any] = {
+    "backend": EARLIER_BACKEND,
+    "bc_holdout": 0.0,
+    "bc_patience": 100,
+    "obs_norm": False,
+}
+#: the same for algorithm hyperparameters (JSON form), filled in where the run's algorithm
+#: has the field: HT-SPG's optimizer, guidance schedule and baseline, RPG's baseline
+EARLIER_ALGO_VALUES: dict[str, Any] = {
+    "optimizer": "sgd",
+    "guidance_schedule": "logo",
+    "baseline": False,
+    "baseline_hidden": [64, 64],
+}
 
 
 @dataclass(frozen=True)
@@ -96,7 +113,19 @@ class TrainConfig:
     """start from a behaviour-cloning fit of the demonstrations (maximum likelihood of the
     demonstrated actions, full-batch Adam)"""
     bc_steps: int = 300
-    """Adam steps of the behaviour-cloning warm start"""
+    """Adam steps of the behaviour-cloning warm start (with bc_holdout > 0: the most it may
+    take)"""
+    bc_holdout: float = 0.0
+    """fit the warm start to convergence: hold out this fraction of the demonstration episodes
+    (the last ones, whole) and stop once their log-likelihood has not improved for
+    bc_patience steps, keeping the best parameters (0: exactly bc_steps steps on all of them)"""
+    bc_patience: int = 100
+    """Adam steps without a better held-out log-likelihood before the warm start stops
+    (with bc_holdout > 0)"""
+    obs_norm: bool = False
+    """feed the location observations standardized by running means and variances (Welford,
+    from each iteration's training batch at θ_k, frozen within the iteration; kept in θ, not
+    learned; htspg and rpg only; plays the numpy rollout)"""
     backend: str = "compiled"
     """how the 1-D tasks' trajectories are played: compiled (numba; where a task has no
     compiled form or numba is missing, numpy) or numpy (the reference loop)"""
@@ -119,6 +148,8 @@ class TrainConfig:
         check_integer("final_eval_episodes", self.final_eval_episodes, 1)
         for name in ("checkpoint_every", "max_env_steps", "eval_every_steps", "bc_steps"):
             check_integer(name, getattr(self, name), 0)
+        check_interval("bc_holdout", self.bc_holdout, 0.0, 1.0, "[)")
+        check_integer("bc_patience", self.bc_patience, 1)
         check_positive("sigma", self.sigma)
         check_interval("gamma", self.gamma, 0.0, 1.0, "()")
         check_layers("hidden", self.hidden)
@@ -133,6 +164,12 @@ class TrainConfig:
             raise HtspgError(f"tag {self.tag!r} may hold only letters, digits and _.=+-")
         learner = self.learner()
         make_family(self.policy, **self.family_params)
+        if self.obs_norm and not getattr(learner, "updates_observation_stats", False):
+            keeping = [a for a in learner_names() if _keeps_observation_stats(a)]
+            raise HtspgError(
+                f"obs_norm: {self.algo} does not keep the observation statistics up to date; "
+                f"allowed with: {', '.join(keeping)}"
+            )
         if hasattr(learner, "check_run"):
             learner.check_run(self)
         return self
@@ -169,14 +206,28 @@ class TrainConfig:
     def rollout_backend(self) -> str:
         """The backend that plays this run's trajectories: ``compiled`` when asked for and the
         run has a compiled form (htspg's own trainer, a task with ``step_row``, a linear or
-        MLP location); otherwise ``numpy`` (numba missing aside: then numpy as well)."""
+        MLP location, no ``obs_norm``); otherwise ``numpy`` (numba missing aside: then numpy as
+        well)."""
         compiled = (
             self.backend == "compiled"
+            and not self.obs_norm  # the kernel has no standardizing location
             and trainer_name(self.algo) == "native"
             and self.env in TASKS
             and TASKS[self.env].step_row is not None
         )
         return "compiled" if compiled else "numpy"
+
+
+def earlier_fingerprint(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """A checkpoint's fingerprint ``old`` with every field added since it was written (absent
+    from it, present in ``new``) filled in with the value runs had before the field existed
+    (:data:`EARLIER_VALUES`, :data:`EARLIER_ALGO_VALUES`)."""
+    filled = {**{k: v for k, v in EARLIER_VALUES.items() if k in new}, **old}
+    algo_new, algo_old = new.get("algo_params", {}), old.get("algo_params")
+    if isinstance(algo_old, dict):
+        earlier = {k: v for k, v in EARLIER_ALGO_VALUES.items() if k in algo_new}
+        filled["algo_params"] = {**earlier, **algo_old}
+    return filled
 
 
 def fingerprint_diff(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
@@ -189,6 +240,10 @@ def fingerprint_diff(old: dict[str, Any], new: dict[str, Any], prefix: str = "")
         elif a != b:
             keys.append(prefix + key)
     return keys
+
+
+def _keeps_observation_stats(algo: str) -> bool:
+    return bool(getattr(params_class(algo), "updates_observation_stats", False))
 
 
 def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
@@ -310,9 +365,12 @@ def _check_names(algo: str, policy: str, given: dict[str, Any]) -> None:
 
 
 def make_policy(config: TrainConfig, task: BatchedTask) -> Policy:
-    """The policy a config describes for ``task``: family, location and scale."""
+    """The policy a config describes for ``task``: family, location and scale (with
+    ``obs_norm``, the location on standardized observations)."""
     family = make_family(config.policy, **config.family_params)
     location = make_location(config.location, task.obs_dim, task.act_dim, config.hidden)
+    if config.obs_norm:
+        location = NormalizedLocation(location)
     return Policy(family, location, config.sigma, config.learn_sigma)
 
 

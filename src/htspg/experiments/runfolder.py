@@ -28,7 +28,7 @@ from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments.config import (
-    EARLIER_BACKEND,
+    EARLIER_VALUES,
     TrainConfig,
     make_config,
     make_policy,
@@ -170,7 +170,8 @@ def config_from_json(raw: dict[str, Any]) -> TrainConfig:
     """The config of a ``config.json``: the nested form, or the flat one of htspg 0.1 (whose
     every hyperparameter sat at the top level, those of other algorithms included)."""
     values = {OLD_NAMES.get(k, k): v for k, v in raw.items() if k not in RECORD_KEYS}
-    values.setdefault("backend", EARLIER_BACKEND)
+    for key, earlier in EARLIER_VALUES.items():  # fields added since: as the run played them
+        values.setdefault(key, earlier)
     env, algo, policy = values.pop("env"), values.pop("algo"), values.pop("policy")
     if "algo_params" not in values:  # flat: keep what this algorithm and family take
         from htspg.distributions import family_params

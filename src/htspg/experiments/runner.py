@@ -25,7 +25,12 @@ from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments import stopping
-from htspg.experiments.config import EARLIER_BACKEND, TrainConfig, fingerprint_diff, make_policy
+from htspg.experiments.config import (
+    TrainConfig,
+    earlier_fingerprint,
+    fingerprint_diff,
+    make_policy,
+)
 from htspg.experiments.evaluation import evaluate_modes
 from htspg.experiments.runfolder import (
     MODE_STREAMS,
@@ -53,7 +58,7 @@ from htspg.experiments.store import (
     write_progress,
 )
 from htspg.experiments.tensorboard import NoLog, TensorBoardLog, make_log
-from htspg.imitation import behaviour_clone
+from htspg.imitation import clone
 from htspg.policies import Policy
 
 CHECKPOINT_SECONDS = 30.0
@@ -191,8 +196,7 @@ class SeedRun:
         rngs = {name: _generator(None, s) for name, s in zip(STREAMS, streams, strict=True)}
         theta0 = comp.policy.initial_params(rngs["init"])
         if config.bc_warm_start:
-            assert comp.demonstrations is not None
-            theta0 = behaviour_clone(comp.policy, theta0, comp.demonstrations, config.bc_steps)
+            theta0 = warm_start(config, comp, theta0, folder)
         state = {k: v[0] for k, v in comp.algorithm.initial_state(theta0[None]).items()}
         return cls(seed, folder, rngs, state)
 
@@ -219,9 +223,11 @@ class SeedRun:
         state: dict[str, np.ndarray],
         training: dict[str, np.ndarray],
         wall_s: float,
+        theta_norm: float,
     ) -> None:
         """Count seed ``i``'s share of iteration ``k`` and append its progress row
-        (``training``: the batch's per-seed cells, :func:`training_cells`)."""
+        (``training``: the batch's per-seed cells, :func:`training_cells`; ``theta_norm``:
+        ‖θ_{k+1}‖ of the learned parameters)."""
         self.iteration = k
         self.env_steps += int(stats.env_steps[i])
         self.trajectories += int(stats.trajectories[i])
@@ -233,11 +239,34 @@ class SeedRun:
             **{column: float(values[i]) for column, values in training.items()},
             "estimate_norm": float(stats.estimate_norm[i]),
             "grad_norm": float(stats.direction_norm[i]),
-            "theta_norm": float(np.linalg.norm(state["theta"][i])),
+            "theta_norm": theta_norm,
             "wall_s": self.wall_s,
         }
         self.rows.append(row)
         self.state = {key: value[i] for key, value in state.items()}
+
+
+def warm_start(
+    config: TrainConfig, comp: Components, theta0: np.ndarray, folder: Path
+) -> np.ndarray:
+    """θ0 behaviour-cloned on the demonstrations (docs/design.md §4), the fit recorded in the
+    seed's ``bc.json``. With ``obs_norm`` the observation statistics start from the
+    demonstrations' observations, so that the fit is of the location the first iteration
+    plays rather than one whose inputs the first training batch would re-standardize."""
+    demos = comp.demonstrations
+    assert demos is not None
+    rows = np.zeros(len(demos.obs), dtype=np.int64)
+    theta0 = comp.policy.observe(theta0[None], demos.obs, rows)[0]
+    fit = clone(
+        comp.policy, theta0, demos, config.bc_steps, config.bc_holdout, config.bc_patience
+    )
+    settings = {
+        "max_steps": config.bc_steps,
+        "holdout": config.bc_holdout,
+        "patience": config.bc_patience if config.bc_holdout else None,
+    }
+    write_json(folder / "bc.json", fit.record(**settings))
+    return fit.theta
 
 
 def training_cells(task: BatchedTask, batch: Any) -> dict[str, np.ndarray]:
@@ -266,7 +295,7 @@ def _check_resumable(config: TrainConfig, ckpt: Path, meta: dict[str, Any]) -> N
             "be resumed: run with --restart to start over, or use another --out (its finished "
             "runs can still be evaluated and plotted)"
         )
-    old = {"backend": EARLIER_BACKEND, **old}
+    old = earlier_fingerprint(old, new)  # the fields added since it was written, as they were
     if old != new:
         diff = fingerprint_diff(old, new)
         if diff == ["backend"]:
@@ -390,8 +419,10 @@ class GroupRun:
                 self._stop(k - 1)
             elapsed = time.perf_counter() - self.t0
             training = training_cells(self.comp.task, stats.batch)
+            theta_norms = self._theta_norms()
             for i, run in enumerate(self.members):
-                run.record(k, stats, i, self.state, training, self.wall0[run.seed] + elapsed)
+                wall = self.wall0[run.seed] + elapsed
+                run.record(k, stats, i, self.state, training, wall, float(theta_norms[i]))
             done = np.array(
                 [budget_used(self.config, r.iteration, r.env_steps) for r in self.members]
             )
@@ -415,13 +446,20 @@ class GroupRun:
             signum, f"at iteration {k} of seeds {seeds} (checkpointed in {', '.join(folders)})"
         )
 
+    def _theta_norms(self) -> np.ndarray:
+        """‖θ‖ of every member's learned parameters (an ``obs_norm`` location's statistics,
+        which no update moves, left out)."""
+        learned = self.comp.policy.learned_params(self.state["theta"])
+        return np.array([np.linalg.norm(row) for row in learned])  # row by row, as ever
+
     def _evaluate_start(self) -> None:
-        """Iteration 0's row: the initial policy's evaluation."""
+        """Iteration 0's row: the initial (or warm-start) policy's evaluation, both modes."""
         task, theta = self.comp.task, self.state["theta"]
         rngs = mode_rngs(self.members, periodic=True)
         ev = evaluate_modes(
             task, self.comp.policy, theta, rngs, self.config.eval_episodes, self.config.backend
         )
+        theta_norms = self._theta_norms()
         for i, run in enumerate(self.members):
             run.rows = [
                 {
@@ -429,7 +467,7 @@ class GroupRun:
                     "env_steps": 0,
                     "trajectories": 0,
                     **eval_columns(task, ev, i),
-                    "theta_norm": float(np.linalg.norm(theta[i])),
+                    "theta_norm": float(theta_norms[i]),
                     "wall_s": run.wall_s,
                 }
             ]
