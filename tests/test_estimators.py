@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 
+from htspg.advantages import StateBaseline
 from htspg.distributions import Family, family_names, make_family
 from htspg.envs.base import Array, BatchedTask, Transition
 from htspg.estimators import GradientEstimate, random_horizon_gradient, score_weighted_sum
@@ -168,8 +169,10 @@ def monte_carlo(
     batch_size: int = 2000,
     weights: Callable[[Batch], Array] | None = None,
     stream: int = 0,
+    baseline: Callable[[Batch], Array] | None = None,
 ) -> tuple[Array, Array, Batch]:
-    """Mean and standard error of ``seeds`` independent batch estimates of ∇J."""
+    """Mean and standard error of ``seeds`` independent batch estimates of ∇J (with
+    ``baseline``: eq. 9 with b(s_t) of every step subtracted, as the algorithms' option)."""
     task = BanditTask(steps)
     rngs = [np.random.default_rng([stream, k]) for k in range(seeds)]
     thetas = np.tile(theta, (seeds, 1))
@@ -177,7 +180,8 @@ def monte_carlo(
         task, policy, thetas, draw_noise(task, policy.family, rngs, batch_size, gamma=GAMMA)
     )
     if weights is None:
-        est = random_horizon_gradient(policy, thetas, batch, GAMMA)
+        values = None if baseline is None else baseline(batch)
+        est = random_horizon_gradient(policy, thetas, batch, GAMMA, values)
     else:
         est = score_weighted_sum(policy, thetas, batch, weights(batch))
     return est.mean(0), est.std(0, ddof=1) / np.sqrt(seeds), batch
@@ -218,6 +222,57 @@ def test_random_horizon_gradient_is_unbiased(family_name: str, steps: int) -> No
         mean, se = monte_carlo(policy, theta, steps, stream=i)[:2]
         assert np.all(se > 0) and np.all(se < 0.02)
         assert np.all(np.abs(mean - exact) < 4 * se), (theta.tolist(), mean, exact, se)
+
+
+def fixed_baseline(batch: Batch) -> Array:
+    """A baseline that is a function of the state alone, far from V: b(s) = 0.7 + 0.5 tanh 3s."""
+    return 0.7 + 0.5 * np.tanh(3.0 * batch.obs[:, 0])
+
+
+def fitted_baseline(policy: Policy, theta: Array, steps: int) -> Callable[[Batch], Array]:
+    """b = V_w, the algorithms' :class:`StateBaseline` fitted on an earlier batch of the same
+    policy (its own stream), as HT-SPG's and RPG's ``baseline`` uses the previous batch's fit."""
+    task, rng = BanditTask(steps), np.random.default_rng(99)
+    earlier = rollout(
+        task, policy, theta[None], draw_noise(task, policy.family, [rng], 2000, gamma=GAMMA)
+    )
+    network = StateBaseline(1, (8,))
+    fitted = network.fit(network.ensure(np.zeros((1, 0)), [rng]), earlier, GAMMA)
+    return lambda batch: network.value.predict(fitted[0], batch.obs)
+
+
+@pytest.mark.parametrize("kind", ["fixed", "fitted"])
+@pytest.mark.parametrize("steps", [1, 2])
+@pytest.mark.parametrize("family_name", FAMILIES)
+def test_random_horizon_gradient_with_a_baseline_is_unbiased(
+    family_name: str, steps: int, kind: str
+) -> None:
+    """Eq. 9 with a state-value baseline subtracted (weight Σ_{t'≥t} γ^{t'/2} r_{t'} −
+    γ^{t/2} b(s_t)) still lies within 4 standard errors of the exact ∇J, for a fixed b(s)
+    and for V_w fitted on an earlier batch; on two steps b(s_1) depends on a_0, and still
+    adds no bias, since it multiplies only the score of a_1."""
+    family = _family(family_name)
+    policy = _policy(family)
+    for i, theta in enumerate(map(np.array, THETAS)):
+        exact = exact_gradient(family, theta, steps)
+        b = fixed_baseline if kind == "fixed" else fitted_baseline(policy, theta, steps)
+        mean, se = monte_carlo(policy, theta, steps, stream=i, baseline=b)[:2]
+        assert np.all(se > 0) and np.all(se < 0.02)
+        assert np.all(np.abs(mean - exact) < 4 * se), (theta.tolist(), mean, exact, se)
+
+
+def test_a_fitted_baseline_lowers_the_variance_and_an_action_dependent_one_is_detected() -> None:
+    """The fitted V_w shrinks the estimate's standard error; a 'baseline' that reads the
+    batch's own actions (b = a_t) biases it, and the test sees that."""
+    family = _family("gaussian")
+    policy = _policy(family)
+    theta = np.array([0.6, -0.4])
+    exact = exact_gradient(family, theta, 2)
+    _, se_plain, _ = monte_carlo(policy, theta, 2)
+    _, se_fitted, _ = monte_carlo(policy, theta, 2, baseline=fitted_baseline(policy, theta, 2))
+    assert np.all(se_fitted < 0.8 * se_plain), (se_fitted, se_plain)  # measured: 0.66, 0.53
+    mean, se, _ = monte_carlo(policy, theta, 2, baseline=lambda b: b.action[:, 0])
+    assert np.max(np.abs(mean - exact) / se) > 8
 
 
 def test_wrong_weightings_are_detected() -> None:

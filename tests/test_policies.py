@@ -8,7 +8,16 @@ import torch
 
 from htspg.distributions import make_family
 from htspg.errors import HtspgError
-from htspg.policies import LinearLocation, Location, MLPLocation, Policy, make_location
+from htspg.policies import (
+    NORMALIZED_CLIP,
+    NORMALIZED_EPS,
+    LinearLocation,
+    Location,
+    MLPLocation,
+    NormalizedLocation,
+    Policy,
+    make_location,
+)
 
 
 def _theta(location: Location, seeds: int, rng: np.random.Generator) -> np.ndarray:
@@ -178,3 +187,89 @@ def test_policy_rejects_bad_sigma(sigma: float) -> None:
     """σ must be a finite number > 0."""
     with pytest.raises(HtspgError, match="sigma"):
         Policy(make_family("gaussian"), LinearLocation(1, 1), sigma)
+
+
+# --- obs_norm: a location on standardized observations ---------------------------------
+
+
+def _normalized(rng: np.random.Generator, seeds: int = 2) -> tuple[NormalizedLocation, np.ndarray]:
+    """A standardizing MLP location and parameters whose statistics are non-trivial."""
+    location = NormalizedLocation(MLPLocation(3, 2, (8,)))
+    theta = np.stack([location.initial_params(rng) for _ in range(seeds)])
+    data = [
+        rng.normal([1.0, -2.0, 0.0], [0.5, 3.0, 0.01], size=(40 + 10 * s, 3)) for s in range(seeds)
+    ]
+    obs = np.concatenate(data)
+    seed = np.repeat(np.arange(seeds), [len(d) for d in data])
+    return location, location.observe(theta, obs, seed)
+
+
+def test_normalized_location_starts_as_its_inner_draw_with_empty_statistics() -> None:
+    """θ0 = the inner location's θ0 from the same draws, then m = 0, v = 1, n = 0."""
+    inner = MLPLocation(3, 2, (8,))
+    location = NormalizedLocation(inner)
+    assert location.num_params == inner.num_params + 2 * 3 + 1
+    theta = location.initial_params(np.random.default_rng(5))
+    np.testing.assert_array_equal(
+        theta[: inner.num_params], inner.initial_params(np.random.default_rng(5))
+    )
+    np.testing.assert_array_equal(theta[inner.num_params :], [0, 0, 0, 1, 1, 1, 0])
+
+
+def test_merged_statistics_are_those_of_all_the_observations() -> None:
+    """Welford's merge (Chan et al.), batch by batch, gives each seed's mean, population
+    variance and count of all its rows, whatever the split."""
+    rng = np.random.default_rng(2)
+    location = NormalizedLocation(LinearLocation(3, 1))
+    theta = np.stack([location.initial_params(rng) for _ in range(2)])
+    obs = rng.normal(5.0, 2.0, size=(90, 3))
+    seed = np.repeat([0, 1], [60, 30])
+    merged = theta
+    for part in (slice(0, 7), slice(7, 50), slice(50, 90)):
+        merged = location.observe(merged, obs[part], seed[part])
+    mean, var, count = location.statistics(merged)
+    for s in (0, 1):
+        np.testing.assert_allclose(mean[s], obs[seed == s].mean(0), rtol=1e-12)
+        np.testing.assert_allclose(var[s], obs[seed == s].var(0), rtol=1e-10)
+    np.testing.assert_array_equal(count, [60, 30])
+    np.testing.assert_array_equal(merged[:, :4], theta[:, :4])  # the weights are untouched
+
+
+def test_normalized_location_is_the_inner_one_on_standardized_clipped_rows() -> None:
+    """μ(s) = inner(clip((s − m)/√(v + 1e-8), ±10)), numpy and torch alike; an entry of
+    variance ~1e-4 pushes rows beyond the clip."""
+    rng = np.random.default_rng(3)
+    location, theta = _normalized(rng)
+    obs = rng.normal([1.0, -2.0, 0.0], [1.0, 3.0, 0.5], size=(30, 3))
+    seed = rng.integers(0, 2, 30)
+    mean, var, _ = location.statistics(theta)
+    standard = (obs - mean[seed]) / np.sqrt(var[seed] + NORMALIZED_EPS)
+    assert np.abs(standard).max() > NORMALIZED_CLIP
+    inner_theta = theta[:, : location.inner.num_params]
+    expected = location.inner.numpy_location(inner_theta)(np.clip(standard, -10, 10), seed)
+    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, rtol=1e-12)
+    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, rtol=1e-12)
+
+
+def test_the_statistics_are_not_learned() -> None:
+    """The score has no component along the statistics (they are read detached), so no
+    update rule moves them; learned_params leaves them out, and observe is a no-op for a
+    policy without them."""
+    rng = np.random.default_rng(4)
+    location, theta = _normalized(rng)
+    policy = Policy(make_family("cauchy"), location, 0.3, learn_scale=True)
+    theta = np.concatenate([theta, np.full((2, 2), np.log(0.3))], axis=1)
+    obs, action = rng.normal(size=(12, 3)), rng.normal(size=(12, 2))
+    theta_t = torch.from_numpy(theta).requires_grad_(True)
+    policy.log_prob(
+        theta_t, torch.from_numpy(obs), torch.from_numpy(action), np.zeros(12, dtype=np.int64)
+    ).sum().backward()
+    grad = theta_t.grad.numpy()
+    inner, n = location.inner.num_params, location.num_params
+    np.testing.assert_array_equal(grad[:, inner:n], 0.0)
+    assert np.abs(grad[0, :inner]).sum() > 0 and np.abs(grad[0, n:]).sum() > 0  # weights, log σ
+    learned = policy.learned_params(theta)
+    np.testing.assert_array_equal(learned, np.concatenate([theta[:, :inner], theta[:, n:]], 1))
+    plain = Policy(make_family("cauchy"), MLPLocation(3, 2, (8,)), 0.3)
+    assert plain.observe(theta, obs, np.zeros(12, dtype=np.int64)) is theta
+    assert plain.learned_params(theta) is theta

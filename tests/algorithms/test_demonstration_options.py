@@ -352,3 +352,38 @@ def test_bc_warm_start_to_convergence_is_recorded_and_is_iteration_0(tmp_path: P
     assert row0["iteration"] == 0 and row0["env_steps"] == 0
     assert row0["theta_norm"] == float(np.linalg.norm(fit.theta))
     assert row0["eval_episode_length"] is not None and row0["eval_det_episode_length"] is not None
+
+
+# --- the labelled variants: a constant guidance weight --------------------------------
+
+
+class PaidReach(DenseReach):
+    """Dense reach paying +1 every step: a batch's mean return is its mean length, which
+    beats the return history's mean (it starts at [0]) often, so LOGO's rule decays w."""
+
+    def step(self, state: Array, action: Array) -> Transition:
+        """As DenseReach, with reward 1."""
+        tr = super().step(state, action)
+        return Transition(tr.next_state, np.ones(len(state)), tr.terminated, tr.events)
+
+
+@pytest.mark.parametrize("schedule", ["logo", "constant"])
+def test_a_constant_guidance_weight_does_not_decay(schedule: str) -> None:
+    """guidance_schedule="constant" keeps w_k = w_0 through iterations where LOGO's δ rule
+    (warm-up 0 here) decays it on the returns' fluctuations alone; the discriminator is
+    trained either way, and the weight stays in the checkpointed state."""
+    task = PaidReach()
+    policy = _policy(task, learn_scale=False)
+    algo = HTSPG(lr=1e-3, guidance=0.5, guidance_schedule=schedule)
+    demos = _reach_demonstrations()
+    settings = GuidanceSettings(discriminator_hidden=(8,), warmup=0)
+    algo._guidance = Guidance(settings, task, demos.obs, demos.action)
+    state = algo.initial_state(_theta0(policy, (0, 1)))
+    sampler = _sampler(task, policy, (0, 1))
+    for _ in range(6):
+        state, _ = algo.iterate(state, sampler)
+    np.testing.assert_array_equal(state["disc_step"], [6, 6])
+    if schedule == "constant":
+        np.testing.assert_array_equal(state["weight"], [0.5, 0.5])
+    else:
+        assert (state["weight"] < 0.5 * 0.95**2).all()

@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from htspg.advantages import StateBaseline
 from htspg.algorithms import (
     HTSPG,
     RPG,
@@ -25,8 +26,8 @@ from htspg.algorithms.base import check_finite
 from htspg.distributions import make_family
 from htspg.envs import make_task
 from htspg.errors import HtspgError
-from htspg.estimators import GradientEstimate
-from htspg.policies import Policy, make_location
+from htspg.estimators import GradientEstimate, random_horizon_gradient
+from htspg.policies import NormalizedLocation, Policy, make_location
 from htspg.rollout import Batch
 
 BETA = 0.2
@@ -345,3 +346,92 @@ def test_htspg_adam_variant_steps_as_torch_adam_on_the_tracked_direction() -> No
         np.testing.assert_array_equal(state["adam_t"], [k + 1, k + 1])
     with pytest.raises(HtspgError, match="unknown optimizer 'rmsprop'; allowed: adam, sgd"):
         HTSPG(optimizer="rmsprop")
+
+
+# --- the labelled variants: a learned baseline, observation normalization --------------
+
+
+def _reach_sampler(policy: Policy, rngs: list[np.random.Generator]) -> Sampler:
+    from dense_tasks import DenseReach
+
+    return Sampler(DenseReach(), policy, rngs, 4, 0.99)
+
+
+def _reach_policy(normalized: bool = False) -> Policy:
+    location = make_location("mlp", 2, 2, (8,))
+    if normalized:
+        location = NormalizedLocation(location)
+    return Policy(make_family("cauchy"), location, 0.5)
+
+
+@pytest.mark.parametrize("algo", [HTSPG(lr=1e-2, baseline=True, baseline_hidden=(8,)),
+                                  RPG(lr=1e-2, baseline=True, baseline_hidden=(8,))])  # fmt: skip
+def test_the_baseline_an_iteration_uses_was_fitted_before_its_batches(algo: Any) -> None:
+    """Iteration 2 subtracts b = V_w with the weights in the state before it (fitted on
+    iteration 1's batch), from the reward-to-go of every batch it draws, and only then refits
+    V_w on its θ_k batch (:class:`StateBaseline`): the weights it leaves are the next
+    iteration's. The first iteration draws V_w's weights from each seed's training stream."""
+    import copy
+
+    policy = _reach_policy()
+    theta0 = np.stack([policy.initial_params(np.random.default_rng(s)) for s in (0, 1)])
+    sampler = _reach_sampler(policy, [np.random.default_rng(s) for s in (10, 11)])
+    state = algo.initial_state(theta0)
+    assert state["baseline"].shape == (2, 0)
+    state, _ = algo.iterate(state, sampler)
+    network = StateBaseline(2, (8,))
+    weights = state["baseline"]
+    assert weights.shape == (2, network.value.num_params)
+    replay = _reach_sampler(policy, copy.deepcopy(sampler.rngs))
+    after, _ = algo.iterate(state, sampler)
+
+    xi = replay.draw()
+    now = replay.sample(state["theta"], xi)
+    values = network.values(weights, now)
+    grad_now = random_horizon_gradient(policy, state["theta"], now, 0.99, values)
+    assert not np.allclose(grad_now, random_horizon_gradient(policy, state["theta"], now, 0.99))
+    if isinstance(algo, HTSPG):
+        prev = replay.sample(state["theta_prev"], xi)
+        grad_prev = random_horizon_gradient(
+            policy, state["theta_prev"], prev, 0.99, network.values(weights, prev)
+        )
+        g = htspg_direction(state["tracking"], grad_now, grad_prev, algo.beta)
+        np.testing.assert_allclose(after["tracking"], g, rtol=1e-12)
+        np.testing.assert_allclose(after["theta"], state["theta"] + algo.lr * g, rtol=1e-12)
+    else:
+        np.testing.assert_allclose(after["theta"], state["theta"] + algo.lr * grad_now, rtol=1e-12)
+    np.testing.assert_array_equal(after["baseline"], network.fit(weights, now, 0.99))
+
+
+@pytest.mark.parametrize("algo", [HTSPG(lr=1e-2), RPG(lr=1e-2)])
+def test_obs_norm_statistics_follow_the_training_batch_and_are_shared_by_the_pair(
+    algo: Any,
+) -> None:
+    """With a standardizing location, each iteration's θ_k batch is merged into the
+    statistics after the step; the next pair (θ_{k+1} and θ_k) shares them; the learned
+    weights move as the gradient says, the statistics never by it."""
+    policy = _reach_policy(normalized=True)
+    location = policy.location
+    assert isinstance(location, NormalizedLocation)
+    theta0 = np.stack([policy.initial_params(np.random.default_rng(s)) for s in (0, 1)])
+    sampler = _reach_sampler(policy, [np.random.default_rng(s) for s in (10, 11)])
+    state = algo.initial_state(theta0)
+    seen: list[np.ndarray] = []
+    for _ in range(3):
+        before = state
+        state, stats = algo.iterate(state, sampler)
+        seen.append(stats.batch)
+        mean, var, count = location.statistics(state["theta"])
+        for s in (0, 1):
+            obs = np.concatenate([b.obs[b.seed == s] for b in seen])
+            np.testing.assert_allclose(mean[s], obs.mean(0), rtol=1e-10)
+            np.testing.assert_allclose(var[s], obs.var(0), rtol=1e-8)
+            assert count[s] == len(obs)
+        n = location.inner.num_params
+        moved = state["theta"][:, :n] - before["theta"][:, :n]
+        assert np.abs(moved).sum() > 0
+        if isinstance(algo, HTSPG):
+            np.testing.assert_array_equal(state["theta_prev"][:, n:], state["theta"][:, n:])
+            np.testing.assert_array_equal(state["theta_prev"][:, :n], before["theta"][:, :n])
+            np.testing.assert_array_equal(state["tracking"][:, n:], 0.0)
+            np.testing.assert_allclose(moved, algo.lr * state["tracking"][:, :n], atol=1e-15)

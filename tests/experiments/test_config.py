@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from htspg.errors import HtspgError
-from htspg.experiments.config import TrainConfig, make_config, parse_seeds
+from htspg.experiments.config import TrainConfig, make_config, make_policy, parse_seeds
 
 
 @pytest.mark.parametrize(
@@ -231,3 +231,49 @@ def test_the_fingerprint_holds_the_backend_that_acts() -> None:
         == make_config("hopper", "htspg", "cauchy", backend="numpy").fingerprint()
     )
     assert make_config("mario", "sb3-ppo", "gaussian").rollout_backend() == "numpy"
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"bc_holdout": 1.0}, r"bc_holdout=1.0 must lie in \[0, 1\)"),
+        ({"bc_holdout": -0.1}, "bc_holdout=-0.1"),
+        ({"bc_patience": 0}, "bc_patience=0 must be an integer >= 1"),
+        ({"guidance_schedule": "cosine"}, "unknown guidance_schedule 'cosine'; allowed: constant"),
+        ({"baseline_hidden": (8, 0)}, "baseline_hidden=.8, 0. must be positive layer sizes"),
+    ],
+)
+def test_the_fair_hopper_options_check_their_values(
+    overrides: dict[str, Any], message: str
+) -> None:
+    """Each labelled variant's value is checked with one line naming it."""
+    with pytest.raises(HtspgError, match=message):
+        make_config("hopper", "htspg", "cauchy", **overrides)
+
+
+def test_obs_norm_belongs_to_the_rules_that_update_it_and_plays_numpy() -> None:
+    """obs_norm with an algorithm that would leave the statistics empty is refused, naming
+    those that keep them; where it is on, the fingerprint's backend is numpy (the compiled
+    kernel has no standardizing location), and the policy's location standardizes."""
+    from htspg.envs import make_task
+    from htspg.policies import NormalizedLocation
+
+    with pytest.raises(HtspgError, match="obs_norm: trpo does not keep.*allowed with: htspg, rpg"):
+        make_config("hopper", "trpo", "gaussian", obs_norm=True)
+    config = make_config("pendulum", "htspg", "cauchy", obs_norm=True)
+    assert config.fingerprint()["backend"] == "numpy"
+    assert isinstance(make_policy(config, make_task("pendulum")).location, NormalizedLocation)
+    assert make_config("pendulum", "rpg", "cauchy", obs_norm=True).rollout_backend() == "numpy"
+
+
+def test_the_variants_are_off_by_default() -> None:
+    """Every new field's default is the behaviour before it (and the value config.py's
+    EARLIER_VALUES fills into a run folder written before the field existed)."""
+    from htspg.experiments.config import EARLIER_ALGO_VALUES, EARLIER_VALUES
+
+    config = make_config("hopper", "htspg", "cauchy")
+    for key, value in EARLIER_VALUES.items():
+        if key != "backend":  # the one field whose default changed: compiled
+            assert getattr(config, key) == value, key
+    for key, value in EARLIER_ALGO_VALUES.items():
+        assert config.to_json()["algo_params"][key] == value, key

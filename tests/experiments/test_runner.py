@@ -195,6 +195,59 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(
         assert _summary(parts) == _summary(whole)
 
 
+def test_the_fair_hopper_variants_combine_and_resume_exactly(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """HT-SPG on Sparse Hopper with every labelled variant at once — the converged BC warm
+    start, observation normalization (its statistics started from the demonstrations),
+    the baseline, Adam, a constant guidance weight, γ = 0.995 — runs, and, interrupted
+    mid-run, resumes to the uninterrupted run's numbers: every variant's state is in the
+    checkpoint."""
+    from run_numbers import numbers_of_run
+
+    config = make_config(
+        "hopper", "htspg", "cauchy", seeds=(0, 1), iterations=6, batch_size=2, hidden=(8,),
+        eval_every=3, eval_episodes=1, final_eval_episodes=1, checkpoint_every=2, sigma=0.1,
+        lr=1e-4, gamma=0.995, bc_warm_start=True, bc_steps=40, bc_holdout=0.2, bc_patience=5,
+        obs_norm=True, baseline=True, baseline_hidden=(8,), optimizer="adam", guidance=0.1,
+        guidance_schedule="constant",
+    )  # fmt: skip
+    assert config.rollout_backend() == "numpy"
+    train(config, tmp_path / "whole", progress=False)
+    train_interrupted(monkeypatch, config, tmp_path / "parts", call=5)
+    train(config, tmp_path / "parts", progress=False)
+    for seed in (0, 1):
+        whole = next((tmp_path / "whole").rglob(f"seed_{seed}"))
+        parts = next((tmp_path / "parts").rglob(f"seed_{seed}"))
+        assert numbers_of_run(parts) == numbers_of_run(whole)
+        assert (parts / "bc.json").read_text() == (whole / "bc.json").read_text()
+    arrays, _ = load_checkpoint(whole / "checkpoint.npz")
+    assert {"state_baseline", "state_adam_m", "state_weight", "state_disc"} <= set(arrays)
+    np.testing.assert_array_equal(arrays["state_weight"], 0.1)
+
+
+def test_rpg_with_a_baseline_and_obs_norm_resumes_exactly(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """RPG's labelled variants (the baseline, obs_norm) keep their state in the checkpoint:
+    interrupted and resumed, the run ends with the uninterrupted one's numbers."""
+    from run_numbers import numbers_of_run
+
+    config = make_config(
+        "mario", "rpg", "cauchy", seeds=(0, 1), iterations=12, batch_size=4, eval_every=4,
+        eval_episodes=2, final_eval_episodes=5, checkpoint_every=3, sigma=0.05, lr=1e-4,
+        baseline=True, baseline_hidden=(8,), obs_norm=True,
+    )  # fmt: skip
+    train(config, tmp_path / "whole", progress=False)
+    train_interrupted(monkeypatch, config, tmp_path / "parts")
+    train(config, tmp_path / "parts", progress=False)
+    for seed in (0, 1):
+        whole, parts = (
+            _seed_dir(tmp_path / d, seed, name="rpg-cauchy") for d in ("whole", "parts")
+        )
+        assert numbers_of_run(parts) == numbers_of_run(whole)
+
+
 def test_corrupt_checkpoint_is_named_with_the_way_out(tmp_path: Path) -> None:
     """Garbage in checkpoint.npz raises an HtspgError naming the file and --restart."""
     train(_config(iterations=5, checkpoint_every=2), tmp_path, progress=False)
