@@ -103,9 +103,9 @@ class HTSPG(Algorithm):
     whenever the batch return beats its recent mean) or constant (w_k = w_0 throughout: a
     labelled variant)"""
     baseline: bool = False
-    """subtract a learned state-value baseline γ^{t/2} V_w(s_t) from eq. 9's reward-to-go,
-    both batches of the pair, V_w refitted after each step on the θ_k batch, so a batch never
-    trained the baseline it is corrected by (unbiased; a labelled variant)"""
+    """subtract a learned state-value baseline γ^{t/2} V_w(s_t) from eq. 9's reward-to-go, V_w
+    refitted after each step on that step's θ_k batch, so a batch never trained the baseline
+    it is corrected by (unbiased; a labelled variant)"""
     baseline_hidden: tuple[int, ...] = (64, 64)
     """hidden layers of the baseline's value network V_w (tanh)"""
 

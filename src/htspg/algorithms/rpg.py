@@ -30,8 +30,8 @@ class RPG(Algorithm):
     """step size η of eq. 10 (gradients scale like 1/σ², so η does too)"""
     baseline: bool = False
     """subtract a learned state-value baseline γ^{t/2} V_w(s_t) from eq. 9's reward-to-go, V_w
-    refitted after each step on that step's batch, so a batch never trained the baseline it
-    is corrected by (unbiased; a labelled variant)"""
+    refitted after each step on that step's θ_k batch, so a batch never trained the baseline
+    it is corrected by (unbiased; a labelled variant)"""
     baseline_hidden: tuple[int, ...] = (64, 64)
     """hidden layers of the baseline's value network V_w (tanh)"""
 
