@@ -386,7 +386,8 @@ def test_task_trains_from_the_command_line(
     config, rows = _run_folder(tmp_path / task.name / "rpg-cauchy" / "seed_0")
     assert config["task"] == {"id": task.env_id, "goal": 0.3}
     assert config["sigma"] == 0.1  # the flag wins over the task's default 0.05
-    assert config["algo_params"] == {"lr": 1e-4}  # the task's default step size
+    # the task's default step size; RPG's labelled variant (the baseline) off
+    assert config["algo_params"] == {"lr": 1e-4, "baseline": False, "baseline_hidden": [64, 64]}
     assert {"eval_success_rate", "success_rate"} <= set(rows[0])
     assert main(["list"]) == 0
     assert f"{task.name:<22} {task.env_id}" in capsys.readouterr().out
