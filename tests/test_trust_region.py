@@ -124,7 +124,7 @@ def _scipy_kl(family: str, params: dict, loc: float, scale: float) -> float:
         ("gaussian", {}, 1e-7),
         ("cauchy", {}, 1e-3),
         ("gumbel", {}, 1e-4),
-        ("logistic", {}, 1e-8),
+        ("logistic", {}, 1e-7),  # kl_nodes: 1e-7 relative
         ("student-t", {"nu": 2.0}, 1e-7),
         ("student-t", {"nu": 5.0}, 1e-7),
         ("gen-gaussian", {"shape": 1.5}, 3e-3),

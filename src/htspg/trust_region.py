@@ -66,14 +66,60 @@ def _rule(family: Family, n: int, t_max: float) -> tuple[Array, Array]:
 
 
 def quadrature_kl(
-    family: Family, p: Distribution, q: Distribution, nodes: int = QUADRATURE_NODES
+    family: Family, p: Distribution, q: Distribution, nodes: int | None = None
 ) -> torch.Tensor:
     """KL(p ‖ q) = E_ε[log p(μ_p + σ_p ε) − log q(μ_p + σ_p ε)] by the sinh-trapezoid rule
-    (``p`` and ``q`` of ``family``, each with ``loc`` and ``scale``)."""
-    eps, weight = _rule(family, nodes, QUADRATURE_RANGE)
+    (``p`` and ``q`` of ``family``, each with ``loc`` and ``scale``; ``nodes`` defaults to
+    the family's :func:`kl_nodes`).
+
+    The first term is ``E[log f(ε)] − log σ_p`` for the family's standard density f, the same
+    for every state: it is summed once over the nodes, so only ``log q`` is evaluated at the
+    nodes of every state and action dimension."""
+    eps, weight = _rule(family, nodes or kl_nodes(family), QUADRATURE_RANGE)
     shape = (-1, *([1] * p.loc.dim()))
     points = p.loc + p.scale * torch.from_numpy(eps).view(shape)
-    return ((p.log_prob(points) - q.log_prob(points)) * torch.from_numpy(weight).view(shape)).sum(0)
+    log_q = (q.log_prob(points) * torch.from_numpy(weight).view(shape)).sum(0)
+    return _mean_log_f(family, eps, weight) - torch.log(p.scale) - log_q
+
+
+def _mean_log_f(family: Family, eps: Array, weight: Array) -> float:
+    """E[log f(ε)] of the family's standard density f on a quadrature rule."""
+    one = torch.ones(1, dtype=torch.float64)
+    standard = family.distribution(0.0 * one, one)
+    with torch.no_grad():
+        return float(standard.log_prob(torch.from_numpy(eps)) @ torch.from_numpy(weight))
+
+
+#: the node counts :func:`kl_nodes` tries, and the relative agreement it asks of them (the
+#: line search compares the KL with max_kl ≈ 1e-2: 1e-7 relative is far below any decision)
+KL_NODE_COUNTS = (64, 128, 256, QUADRATURE_NODES)
+KL_NODE_RTOL = 1e-7
+_KL_NODES: dict[tuple[str, tuple[float, ...]], int] = {}
+
+
+def _choose_kl_nodes(family: Family) -> int:
+    def pair(loc: list[float], scale: list[float]) -> Distribution:
+        return family.distribution(
+            torch.tensor(loc, dtype=torch.float64), torch.tensor(scale, dtype=torch.float64)
+        )
+
+    p, q = pair([0.0, 0.0], [1.0, 1.0]), pair([0.02, 0.3], [0.98, 1.2])
+    reference = quadrature_kl(family, p, q, 8 * QUADRATURE_NODES)
+    for n in KL_NODE_COUNTS:
+        if torch.allclose(quadrature_kl(family, p, q, n), reference, rtol=KL_NODE_RTOL, atol=0.0):
+            return n
+    return QUADRATURE_NODES
+
+
+def kl_nodes(family: Family) -> int:
+    """The fewest nodes of :data:`KL_NODE_COUNTS` whose KL agrees with an 8×-finer rule to
+    :data:`KL_NODE_RTOL` on two reference pairs (KL ≈ 4e-4 and 0.05), else
+    :data:`QUADRATURE_NODES`: a smooth density (Student-t, logistic) needs 128, the
+    generalized Gaussian, whose log-density has a kink at 0, the most."""
+    key = (family.name, tuple(family.scipy_args))
+    if key not in _KL_NODES:
+        _KL_NODES[key] = _choose_kl_nodes(family)
+    return _KL_NODES[key]
 
 
 _FISHER_CONSTANTS: dict[tuple[str, tuple[float, ...]], tuple[float, float, float]] = {}
