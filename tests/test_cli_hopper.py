@@ -72,3 +72,31 @@ def test_render_writes_a_gif(tmp_path: Path) -> None:
         check=False,
     )
     assert bad.returncode == 2 and "must end in .gif or .mp4" in bad.stderr
+    location = tmp_path / "location.gif"
+    done = subprocess.run(
+        [str(HTSPG_SCRIPT), "render", str(run), "--out", str(location), "--size", "64",
+         "--every", "50", "--deterministic"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert location.read_bytes()[:6] == b"GIF89a"
+
+
+@pytest.mark.skipif(
+    ctypes.util.find_library("OSMesa") is None, reason="needs libosmesa6 (make render-deps)"
+)
+def test_strip_with_gifs_names_each_episode(tmp_path: Path) -> None:
+    """`python -m htspg.render strip OUT.png LABEL=RUN --gifs DIR` writes the strip and one
+    GIF per labelled episode, named from the label (which may hold "=", as ν=2 does)."""
+    from htspg.render import gif_name, strip_in_subprocess
+
+    assert main(["train", "--env", "hopper", *TINY, "--out", str(tmp_path)]) == 0
+    run = next(tmp_path.rglob("seed_0"))
+    label = "LOGO (Student-t ν=2), best (seed 0)"
+    survived = strip_in_subprocess(tmp_path / "strip.png", {label: run}, gif_dir=tmp_path / "gifs")
+    assert survived[label] >= 1
+    assert gif_name(label) == "logo-student-t-2-best-seed-0.gif"
+    assert (tmp_path / "gifs" / gif_name(label)).read_bytes()[:6] == b"GIF89a"
+    assert (tmp_path / "strip.png").stat().st_size > 1000

@@ -176,8 +176,9 @@ def _add_reproduce(sub: Any) -> None:
     r.add_argument(
         "figure",
         help="headline, parametrization, sparse-1d, pendulum-long, hopper, hopper-snapshots, "
-        "peers-heavy-tailed (needs htspg[sb3]), beyond-paper (needs htspg[sb3] and, for its "
-        "rl-zoo3 rows, htspg[zoo]) or all (parametrization and sparse-1d)",
+        "hopper-heavy-tailed, peers-heavy-tailed (needs htspg[sb3]), beyond-paper (needs "
+        "htspg[sb3] and, for its rl-zoo3 rows, htspg[zoo]) or all (parametrization and "
+        "sparse-1d)",
     )
     r.add_argument(
         "--seeds",
@@ -186,7 +187,8 @@ def _add_reproduce(sub: Any) -> None:
     r.add_argument(
         "--quick",
         action="store_true",
-        help="a quarter of the step budget (hopper and peers-heavy-tailed: a tenth; "
+        help="a quarter of the step budget (hopper, hopper-heavy-tailed and peers-heavy-tailed: "
+        "a tenth; "
         "pendulum-long: a fortieth; beyond-paper: a twentieth; hopper-snapshots: 40 iterations)",
     )
     r.add_argument(
@@ -223,9 +225,9 @@ def _add_render(sub: Any) -> None:
     rd = sub.add_parser(
         "render",
         help="render a Sparse Hopper run's final policy to a GIF or MP4",
-        description="Play one evaluation episode of a Sparse Hopper run's final stochastic "
-        "policy and write it as a video, rendered offscreen on the CPU (MUJOCO_GL=osmesa; "
-        "needs libosmesa6: make render-deps).",
+        description="Play one evaluation episode of a Sparse Hopper run's final policy "
+        "(stochastic, or --deterministic) and write it as a video, rendered offscreen on the "
+        "CPU (MUJOCO_GL=osmesa; needs libosmesa6: make render-deps).",
     )
     rd.add_argument("run_dir", help="a seed folder, or a folder holding seed_* (the first)")
     rd.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
@@ -233,6 +235,11 @@ def _add_render(sub: Any) -> None:
     rd.add_argument("--size", type=_positive_int, default=240, help="frame width/height px")
     rd.add_argument("--fps", type=_positive_int, default=25, help="frames per second")
     rd.add_argument("--every", type=_positive_int, default=2, help="render every N-th step")
+    rd.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="act on the policy's location (the deterministic evaluation), not sampled actions",
+    )
 
 
 def _add_sweep(sub: Any) -> None:
@@ -488,7 +495,13 @@ def _render(args: argparse.Namespace) -> int:
 
     if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
         raise HtspgError(f"--out {args.out} must end in .gif or .mp4")
-    episode = play(args.run_dir, seed=args.seed, every=args.every, size=args.size)
+    episode = play(
+        args.run_dir,
+        seed=args.seed,
+        every=args.every,
+        size=args.size,
+        deterministic=args.deterministic,
+    )
     path = write_video(episode.frames, args.out, fps=args.fps)
     print(
         f"wrote {path}: {len(episode.frames)} frames, {episode.steps} steps survived, "

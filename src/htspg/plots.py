@@ -122,8 +122,9 @@ def plot_metric_curves(
 ) -> None:
     """One panel per metric against environment steps, one line per configuration.
 
-    ``curves`` maps a label to ``(steps, {metric: values[n_seeds, n_grid]})``; lines are the
-    mean over seeds, bands its 95% bootstrap interval.
+    ``curves`` maps a label to ``(steps, {column: values[n_seeds, n_grid]})``; lines are the
+    mean over seeds, bands its 95% bootstrap interval. Where a configuration also has a
+    metric's deterministic column (``eval_det_*``), it is drawn dashed in the same colour.
     """
     n = len(metrics)
     cols = 2 if n > 1 else 1
@@ -131,6 +132,7 @@ def plot_metric_curves(
     fig, axes = plt.subplots(
         rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False, layout="constrained"
     )
+    dashed = False
     for k, (metric, ylabel) in enumerate(metrics.items()):
         ax = axes[k // cols, k % cols]
         for label, (steps, values) in curves.items():
@@ -138,6 +140,12 @@ def plot_metric_curves(
             n_seeds = len(values[metric])
             (line,) = ax.plot(steps, point, label=f"{label} (n={n_seeds})")
             ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            det = values.get(metric.replace("eval_", "eval_det_", 1))
+            if det is not None:
+                point, lo, hi = bootstrap_ci(det)
+                ax.plot(steps, point, color=line.get_color(), ls="--", lw=1.2)
+                ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.08, lw=0)
+                dashed = True
         ax.set_ylabel(ylabel)
         ax.set_xlabel("environment steps simulated (all batches)")
         ax.grid(alpha=0.3)
@@ -147,7 +155,8 @@ def plot_metric_curves(
     handles, labels = axes[0, 0].get_legend_handles_labels()
     ncol = legend_columns(labels, 5.2 * cols, most=3)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
-    fig.suptitle(f"{title}: mean over seeds, 95% bootstrap interval")
+    modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
+    fig.suptitle(f"{title}: mean over seeds, 95% bootstrap interval{modes}")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)

@@ -6,8 +6,8 @@ may already have imported it (a ``reproduce`` run) render in a fresh process:
 ``python -m htspg.render strip OUT.png LABEL=RUN_DIR ...``.
 
 The policy is played as it is evaluated — the stochastic policy of the run's final parameters,
-its noise from a generator seeded by ``seed`` — in ``htspg/SparseHopper-v0``, for at most the
-task's 1000 steps or until the hopper falls.
+its noise from a generator seeded by ``seed``, or with ``deterministic`` its location — in
+``htspg/SparseHopper-v0``, for at most the task's 1000 steps or until the hopper falls.
 """
 
 from __future__ import annotations
@@ -68,8 +68,10 @@ def play(
     every: int = 1,
     max_frames: int | None = None,
     size: int = 240,
+    deterministic: bool = False,
 ) -> Episode:
-    """Play one episode of a run's final policy, rendering every ``every``-th step."""
+    """Play one episode of a run's final policy, rendering every ``every``-th step (its
+    stochastic policy, or with ``deterministic`` its location: the noise set to zero)."""
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     import gymnasium as gym
 
@@ -95,6 +97,8 @@ def play(
                 frames.append(np.asarray(env.render(), dtype=np.uint8))
                 frame_steps.append(t)
             noise = policy.family.standard_noise(rng, (1, policy.act_dim))
+            if deterministic:
+                noise = np.zeros_like(noise)
             action = actor(np.asarray(obs, dtype=np.float64)[None], np.zeros(1, np.int64), noise)
             obs, reward, terminated, truncated, _ = env.step(task.clip_action(action)[0])
             total += float(reward)
@@ -166,19 +170,38 @@ def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int 
     return Path(path)
 
 
-def strip(path: Path | str, runs: dict[str, Path], seed: int = 0) -> dict[str, int]:
-    """Render one episode of each run, write the strip, return the steps each survived."""
-    episodes = {label: play(run, seed=seed, every=10) for label, run in runs.items()}
+#: a GIF beside a strip: every 4th step at 25 frames/s (a 1000-step episode in 10 s)
+GIF_EVERY = 4
+
+
+def gif_name(label: str) -> str:
+    """A file name for a labelled episode's GIF: lower case, words joined by ``-``."""
+    words = "".join(c if c.isascii() and c.isalnum() else " " for c in label.lower()).split()
+    return "-".join(words) + ".gif"
+
+
+def strip(
+    path: Path | str, runs: dict[str, Path], seed: int = 0, gif_dir: Path | None = None
+) -> dict[str, int]:
+    """Render one episode of each run, write the strip (and, with ``gif_dir``, each episode
+    as a GIF named by :func:`gif_name`), return the steps each survived."""
+    every = 10 if gif_dir is None else GIF_EVERY
+    episodes = {label: play(run, seed=seed, every=every) for label, run in runs.items()}
     write_strip(episodes, path)
+    for label, episode in episodes.items() if gif_dir is not None else ():
+        write_video(episode.frames, Path(gif_dir) / gif_name(label))
     return {label: e.steps for label, e in episodes.items()}
 
 
-def strip_in_subprocess(path: Path, runs: dict[str, Path], seed: int = 0) -> dict[str, int]:
+def strip_in_subprocess(
+    path: Path, runs: dict[str, Path], seed: int = 0, gif_dir: Path | None = None
+) -> dict[str, int]:
     """:func:`strip` in a fresh Python process with ``MUJOCO_GL=osmesa``."""
     import json
     import subprocess
 
     args = [sys.executable, "-m", "htspg.render", "strip", str(path), "--seed", str(seed)]
+    args += ["--gifs", str(gif_dir)] if gif_dir is not None else []
     args += [f"{label}={run}" for label, run in runs.items()]
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
     done = subprocess.run(args, capture_output=True, text=True, env=env, check=False)
@@ -188,7 +211,7 @@ def strip_in_subprocess(path: Path, runs: dict[str, Path], seed: int = 0) -> dic
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m htspg.render strip OUT.png LABEL=RUN_DIR ... [--seed N]``."""
+    """``python -m htspg.render strip OUT.png LABEL=RUN_DIR ... [--seed N] [--gifs DIR]``."""
     import json
 
     parser = argparse.ArgumentParser(prog="python -m htspg.render")
@@ -196,9 +219,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("out")
     parser.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--gifs", help="also write each episode as a GIF into this folder")
     args = parser.parse_args(argv)
-    runs = dict(item.split("=", 1) for item in args.runs)
-    survived = strip(args.out, {k: Path(v) for k, v in runs.items()}, args.seed)
+    # a label may hold "=" (ν=2); htspg's run folders never do: split at the last one
+    runs = dict(item.rsplit("=", 1) for item in args.runs)
+    gif_dir = Path(args.gifs) if args.gifs else None
+    survived = strip(args.out, {k: Path(v) for k, v in runs.items()}, args.seed, gif_dir)
     print(json.dumps(survived))
     return 0
 

@@ -23,8 +23,16 @@ REPORT_SEEDS = tuple(range(10))
 #: figures whose ``--quick`` version takes another fraction: PPO simulates about 1600 steps/s
 #: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
 FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025, "beyond-paper": 0.05}
-#: figures that give their tasks a multiple of the task's budget
-FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0}
+#: figures that give their tasks a multiple of the task's budget (``hopper-heavy-tailed``:
+#: half of Hopper's 10⁶ steps, so that 60 runs and their tuning fit in 2.5 hours of 2 cores)
+FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0, "hopper-heavy-tailed": 0.5}
+#: figures whose evaluations per run differ from the usual 40 (a Hopper evaluation plays up
+#: to 1000-step episodes in both modes)
+FIGURE_EVALUATIONS = {"hopper-heavy-tailed": 20}
+#: figures tuned with another fraction of their step budget than their ``--quick`` version's
+#: (``hopper-heavy-tailed``: half, three candidates; LOGO's success starts after about
+#: 4·10⁵ steps, so a tenth would score every candidate at zero)
+TUNING_FACTORS = {"hopper-heavy-tailed": 0.5}
 #: figures that take the tuned values of another figure (the same entries at another budget)
 TUNED_FROM = {"pendulum-long": "sparse-1d"}
 #: the SB3 PPO policies of ``peers-heavy-tailed``: SB3's own Gaussian, and two htspg families
@@ -56,12 +64,20 @@ def quick_factor(env: str, figure_name: str = "") -> float:
     return FIGURE_QUICK_FACTORS.get(figure_name, TASKS[env].quick_factor)
 
 
-def budget_overrides(env: str, quick: bool, figure_name: str = "") -> dict[str, Any]:
+def budget_overrides(
+    env: str, quick: bool, figure_name: str = "", tuning: bool = False
+) -> dict[str, Any]:
     """The step budget of a task (environment steps simulated per seed, all batches, the same
     for every entry of a panel), an iteration cap it never reaches, evaluations spaced by
-    steps."""
+    steps; ``tuning``: the budget the figure is tuned with (its ``TUNING_FACTORS`` share,
+    else its quick one)."""
     factor = quick_factor(env, figure_name) if quick else 1.0
-    return budget_values(TASKS[env], factor * FIGURE_BUDGET_FACTORS.get(figure_name, 1.0))
+    if tuning:
+        factor = TUNING_FACTORS.get(figure_name, quick_factor(env, figure_name))
+    values = budget_values(TASKS[env], factor * FIGURE_BUDGET_FACTORS.get(figure_name, 1.0))
+    if figure_name in FIGURE_EVALUATIONS:
+        values["eval_every_steps"] = values["max_env_steps"] // FIGURE_EVALUATIONS[figure_name]
+    return values
 
 
 def tuned_source(figure_name: str) -> str:
@@ -249,6 +265,44 @@ def _hopper_entries() -> list[Entry]:
     ]
 
 
+#: ``hopper-heavy-tailed``'s families: LOGO's Gaussian and two heavy tails
+HEAVY_TAILED_FAMILIES = {"gaussian": "Gaussian", "cauchy": "Cauchy", "student-t": "Student-t ν=2"}
+#: TRPO's and LOGO's batches in ``hopper-heavy-tailed``: as ``hopper``'s LOGO (chunks of 5
+#: episodes up to 5000 steps an iteration)
+HEAVY_TAILED_BATCH = {
+    "batch_size": 5,
+    "min_batch_steps": 5000,
+    "eval_episodes": 5,
+    "final_eval_episodes": 20,
+}
+#: the initial scales σ0 ``htspg tune hopper-heavy-tailed`` tries for each family (log σ is
+#: learned from there); LOGO's own σ0 = 1 first, so that where all candidates score alike
+#: (no sparse reward at all) LOGO's default is kept
+HEAVY_TAILED_SIGMAS = (1.0, 0.3, 0.1)
+
+
+def _heavy_tailed_entries() -> list[Entry]:
+    """LOGO with demonstrations and TRPO from scratch, each with a Gaussian, a Cauchy and a
+    Student-t (ν = 2) policy (learned log-scale, MLP 64-64 location), LOGO's settings."""
+    panels = {
+        "logo": ("Sparse Hopper with demonstrations: LOGO", "LOGO"),
+        "trpo": ("Sparse Hopper from scratch: TRPO", "TRPO"),
+    }
+    return [
+        Entry("hopper", algo, family, dict(HEAVY_TAILED_BATCH), f"{name} ({label})", panel)
+        for algo, (panel, name) in panels.items()
+        for family, label in HEAVY_TAILED_FAMILIES.items()
+    ]
+
+
+#: ``hopper-heavy-tailed``'s comparisons: each heavy tail against the Gaussian, per learner
+HEAVY_TAILED_PAIRS = tuple(
+    (f"hopper/{algo}-{family}", f"hopper/{algo}-gaussian")
+    for algo in ("logo", "trpo")
+    for family in ("cauchy", "student-t")
+)
+
+
 def _snapshot_entries() -> list[Entry]:
     return [
         Entry(
@@ -290,6 +344,34 @@ def snapshot_overrides(quick: bool) -> dict[str, Any]:
     return {"iterations": iterations, "eval_every": iterations // 20}
 
 
+def _hopper_figures() -> dict[str, Figure]:
+    """The Sparse Hopper figures (run by name, not by ``reproduce all``)."""
+    return {
+        "hopper": Figure(
+            "hopper",
+            "Sparse Hopper: HT-SPG (Cauchy) with demonstrations vs LOGO with the same "
+            "demonstrations, and HT-SPG with a BC warm start only and without demonstrations",
+            tuple(_hopper_entries()),
+            seeds=tuple(range(5)),
+        ),
+        "hopper-snapshots": Figure(
+            "hopper-snapshots",
+            "Sparse Hopper snapshots: Cauchy vs Gaussian HT-SPG policies trained the same way "
+            "(BC warm start + guidance), evaluated at iteration 400",
+            tuple(_snapshot_entries()),
+            seeds=tuple(range(5)),
+        ),
+        "hopper-heavy-tailed": Figure(
+            "hopper-heavy-tailed",
+            "Heavy tails inside the learners that learn the robot: LOGO with demonstrations "
+            "and TRPO from scratch, each with a Gaussian, a Cauchy and a Student-t policy, on "
+            "Sparse Hopper",
+            tuple(_heavy_tailed_entries()),
+            comparisons=HEAVY_TAILED_PAIRS,
+        ),
+    }
+
+
 def _base_figures() -> dict[str, Figure]:
     return {
         "headline": Figure(
@@ -319,20 +401,7 @@ def _base_figures() -> dict[str, Figure]:
             "Sparse Pendulum at 10× the budget: sparse-1d's panel and tuned values, 10⁷ steps",
             tuple(_sparse_entries("pendulum")),
         ),
-        "hopper": Figure(
-            "hopper",
-            "Sparse Hopper: HT-SPG (Cauchy) with demonstrations vs LOGO with the same "
-            "demonstrations, and HT-SPG with a BC warm start only and without demonstrations",
-            tuple(_hopper_entries()),
-            seeds=tuple(range(5)),
-        ),
-        "hopper-snapshots": Figure(
-            "hopper-snapshots",
-            "Sparse Hopper snapshots: Cauchy vs Gaussian HT-SPG policies trained the same way "
-            "(BC warm start + guidance), evaluated at iteration 400",
-            tuple(_snapshot_entries()),
-            seeds=tuple(range(5)),
-        ),
+        **_hopper_figures(),
         "beyond-paper": Figure(
             "beyond-paper",
             "Beyond the paper's toys: heavy-tailed PPO and SAC (SB3 defaults) vs their "
@@ -413,19 +482,26 @@ UNTUNED_FIGURES = ("headline", "peers-heavy-tailed")
 
 
 def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
-    """Six candidate settings for an entry: its step size, and β or α where it has one."""
+    """Six candidate settings for an entry: its step size, and β or α where it has one; for
+    TRPO and LOGO (no step size), three initial scales σ0."""
     # the task's untuned default: tuning must not start from its own earlier result
     untuned = defaults_for(entry.env, entry.algo, entry.policy, tuned=False)
+    if entry.algo in ("trpo", "logo"):
+        # the trust region bounds the KL of a step whatever the family: what each family
+        # needs of its own is the scale it starts exploring from
+        return [{"sigma": sigma} for sigma in HEAVY_TAILED_SIGMAS]
     lr = entry.overrides.get("lr") or untuned["lr"]
     if entry.algo in ("htspg", "momentum"):
         return [{"lr": lr * m, "beta": b} for b in (0.2, 0.5) for m in (1 / 3, 1, 3)]
     if entry.algo == "storm-pg":
         return [{"lr": lr * m, "alpha": a} for a in (0.5, 0.9) for m in (1 / 3, 1, 3)]
+
     return [{"lr": lr * m} for m in (1 / 10, 1 / 3, 1, 3, 10, 30)]
 
 
-def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
-    """A figure with its budgets and, where stored, its tuned hyperparameters applied."""
+def figure(name: str, quick: bool = False, tuned: bool = True, tuning: bool = False) -> Figure:
+    """A figure with its budgets and, where stored, its tuned hyperparameters applied
+    (``tuning``: the budget its tuning runs with, :func:`budget_overrides`)."""
     from htspg.errors import choice_error
 
     figures = _base_figures()
@@ -435,7 +511,7 @@ def figure(name: str, quick: bool = False, tuned: bool = True) -> Figure:
     chosen = load_tuned(tuned_source(name)).get("entries", {}) if tuned else {}
     entries = []
     for e in fig.entries:
-        overrides = {**e.overrides, **budget_overrides(e.env, quick, name)}
+        overrides = {**e.overrides, **budget_overrides(e.env, quick, name, tuning)}
         if name == "beyond-paper":
             overrides = {**e.overrides, **beyond_budget(e, quick)}
         if name == "headline":

@@ -1,5 +1,7 @@
-"""What a Sparse Hopper figure adds to the 1-D summary: the four Hopper panels and, for
-``hopper-snapshots``, the steps survived per episode by each final policy and a frame strip.
+"""What a Sparse Hopper figure adds to the 1-D summary: the four Hopper panels (both
+evaluation modes), the final policies' table of :mod:`~htspg.experiments.hopper_finals` and,
+for ``hopper-snapshots``, the steps survived per episode by each final policy and a frame
+strip.
 
 Steps survived are measured on fresh episodes of each seed's final policy (stochastic, as in
 every evaluation; the generator is seeded by the seed, so the numbers are reproducible); the
@@ -9,14 +11,16 @@ episodes.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from htspg.experiments.curves import last_eval_steps, load_metric
+from htspg.experiments.curves import last_eval_steps, load_metric, seed_folders
+from htspg.experiments.hopper_finals import finals_table
 from htspg.experiments.runfolder import load_run
-from htspg.experiments.store import atomic_write_text, read_summary
+from htspg.experiments.store import atomic_write_text, read_progress, read_summary
 from htspg.plots import plot_metric_curves
 from htspg.rollout import draw_noise, rollout
 from htspg.stats import cluster_interval
@@ -40,6 +44,9 @@ def hopper_outputs(
         values = {}
         for metric in metrics:
             steps, values[metric] = load_metric(folder, metric, end)
+            det = deterministic_column(metric)
+            if has_column(folder, det):
+                _, values[det] = load_metric(folder, det, end)
         curves[label] = (steps, values)
         final[label] = {
             metric: cluster_interval([v[-1:] for v in values[metric]]) for metric in metrics
@@ -47,6 +54,16 @@ def hopper_outputs(
     png = out / f"{name}-metrics.png"
     plot_metric_curves(curves, png, metrics, description.split(":")[0])
     report: dict[str, Any] = {"metrics_png": str(png), "at_common_end": final, "end_steps": end}
+    table, report["finals"] = finals_table(folders)
+    _append(
+        out / f"{name}.md",
+        "\n## The final policies, both evaluation modes\n\n" + table + "\n"
+        "Each seed's final policy on its fresh evaluation episodes; a seed ever earned a sparse "
+        "reward when a recorded training batch or any evaluation had an episode 2.0 past the "
+        "start.\n",
+    )
+    if name == "hopper-heavy-tailed":
+        report["frames"] = extremes_strip(out, name, folders)
     if name == "hopper-snapshots":
         report["survival"] = {
             label: survival(folder, SNAPSHOT_EPISODES) for label, folder in folders.items()
@@ -68,11 +85,65 @@ def hopper_outputs(
             "|---|---|---|---|\n" + "\n".join(lines) + "\n\n"
             f"Frames: {report['strip_png']}\n"
         )
-        # the table is written before (figures.run_figure): append to it, atomically, so a
-        # full disk leaves the table as it was rather than cut in the middle of a row
-        md = out / f"{name}.md"
-        atomic_write_text(md, (md.read_text() if md.exists() else "") + table)
+        _append(out / f"{name}.md", table)
     return report
+
+
+def extreme_seeds(config_dir: Path) -> dict[str, Path]:
+    """The best and the worst finished seed of a configuration by its final policy's sparse
+    return (ties: steps survived), as ``{"best (seed k)": folder, "worst (seed j)": folder}``."""
+    done = [d for d in seed_folders(config_dir) if (d / "summary.json").exists()]
+    if not done:
+        return {}
+    scored = []
+    for d in done:
+        s = read_summary(d / "summary.json")
+        scored.append(((s["final_mean_return"], s["final_episode_length"]), s["seed"], d))
+    scored.sort(key=lambda x: x[0])
+    (_, worst_seed, worst), (_, best_seed, best) = scored[0], scored[-1]
+    return {f"best (seed {best_seed})": best, f"worst (seed {worst_seed})": worst}
+
+
+def extremes_strip(out: Path, name: str, folders: dict[str, Path]) -> dict[str, Any]:
+    """One episode of the best and the worst final policy of each configuration: a frame
+    strip ``<name>-frames.png`` and a GIF each under ``<name>-gifs/``; the steps survived. A
+    machine without OSMesa gets a note instead (``make render-deps``)."""
+    import ctypes.util
+
+    if (
+        ctypes.util.find_library("OSMesa") is None
+        and os.environ.get("MUJOCO_GL", "osmesa") == "osmesa"
+    ):
+        return {"skipped": "rendering needs libosmesa6 (make render-deps)"}
+    from htspg.render import strip_in_subprocess
+
+    runs = {
+        f"{label}, {which}": folder
+        for label, config in folders.items()
+        for which, folder in extreme_seeds(config).items()
+    }
+    png, gifs = out / f"{name}-frames.png", out / f"{name}-gifs"
+    survived = strip_in_subprocess(png, runs, gif_dir=gifs)
+    return {"strip_png": str(png), "gif_dir": str(gifs), "steps_survived": survived}
+
+
+def _append(md: Path, text: str) -> None:
+    """Add ``text`` to the figure's table, written before (figures.run_figure), atomically:
+    a full disk leaves the table as it was rather than cut in the middle of a row."""
+    atomic_write_text(md, (md.read_text() if md.exists() else "") + text)
+
+
+def deterministic_column(column: str) -> str:
+    """The deterministic evaluation's column of an ``eval_*`` column (``eval_det_*``)."""
+    return column.replace("eval_", "eval_det_", 1)
+
+
+def has_column(config_dir: Path, column: str) -> bool:
+    """Whether every seed's progress.csv of a configuration records ``column``."""
+    folders = seed_folders(config_dir)
+    return bool(folders) and all(
+        any(r.get(column) is not None for r in read_progress(d / "progress.csv")) for d in folders
+    )
 
 
 def survival(config_dir: Path, episodes: int) -> dict[str, Any]:

@@ -2,7 +2,8 @@
 
 Each entry gets the same number of candidates (:func:`catalog.tuning_candidates`), each run
 on the tuning seeds with a quarter of the figure's step budget (``beyond-paper``, whose budgets
-are small already: all of it, :data:`catalog.FULL_BUDGET_TUNING`); the SB3 peers are not
+are small already: all of it, :data:`catalog.FULL_BUDGET_TUNING`; ``hopper-heavy-tailed``:
+half, :data:`catalog.TUNING_FACTORS`); the SB3 peers are not
 tuned (they run SB3's defaults, or rl-zoo3's tuned values); the candidate with the highest
 mean final success rate wins (ties: the higher mean final return, then the first listed).
 The result, with every candidate's score and the command that produced it, is written to
@@ -31,7 +32,8 @@ def tuning_jobs(
     name: str, out: Path, seeds: tuple[int, ...]
 ) -> list[tuple[str, int, dict[str, Any], Job]]:
     """(entry key, candidate index, candidate, job) for every candidate of every entry."""
-    fig = catalog.figure(name, quick=name not in catalog.FULL_BUDGET_TUNING, tuned=False)
+    reduced = name not in catalog.FULL_BUDGET_TUNING
+    fig = catalog.figure(name, quick=reduced, tuned=False, tuning=reduced)
     jobs = []
     for entry in (e for e in fig.entries if e.algo not in PEERS):
         for i, candidate in enumerate(catalog.tuning_candidates(entry)):
@@ -80,16 +82,22 @@ def tune(
         "command": command or f"htspg tune {name}",
         "date": dt.date.today().isoformat(),
         "tuning_seeds": list(seeds),
-        "budget": (
-            "the figure's environment-step budget per seed"
-            if name in catalog.FULL_BUDGET_TUNING
-            else "a quarter of the figure's environment-step budget per seed"
-        ),
+        "budget": tuning_budget(name),
         "score": "mean final success rate over the tuning seeds (ties: mean final return)",
         "entries": entries,
     }
     write_json(write_to or TUNED_DIR / f"{name}.json", record)
     return record
+
+
+def tuning_budget(name: str) -> str:
+    """What share of figure ``name``'s step budget per seed its tuning runs, in words."""
+    if name in catalog.FULL_BUDGET_TUNING:
+        return "the figure's environment-step budget per seed"
+    entry = catalog.figure(name, tuned=False).entries[0]
+    share = catalog.TUNING_FACTORS.get(name, catalog.quick_factor(entry.env, name))
+    words = {0.5: "half", 0.25: "a quarter", 0.1: "a tenth"}.get(share, f"{share:g}")
+    return f"{words} of the figure's environment-step budget per seed"
 
 
 def _choose(by_index: dict[int, dict[str, Any]]) -> dict[str, Any]:

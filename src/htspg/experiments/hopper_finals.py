@@ -1,0 +1,104 @@
+"""The final-policy table of a Sparse Hopper figure: every Hopper measure in both evaluation
+modes, and the seeds that ever earned a sparse reward.
+
+The final policy of each seed is evaluated on ``final_eval_episodes`` fresh episodes, once
+sampling its actions (stochastic) and once acting on its location (deterministic); a
+measure's row is the mean over seeds with its 95% percentile-bootstrap interval. A seed
+*ever earned a sparse reward* when any episode it recorded got 2.0 past its start: a training
+batch (``progress.csv``'s on-policy batch of each iteration — for TRPO and LOGO the first
+chunk of B episodes) or any evaluation, in either mode; its share of the seeds has a Wilson
+interval, and the environment steps of a seed's first such record are given.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from htspg.experiments.curves import seed_folders
+from htspg.experiments.store import read_progress, read_summary
+from htspg.stats import mean_interval, proportion_ci
+
+#: the final-policy measures: summary key (after ``final_`` or ``final_det_``), heading, digits
+FINAL_MEASURES = (
+    ("success_rate", "success", 2),
+    ("mean_return", "sparse return", 1),
+    ("dense_reward_rate", "dense return", 0),
+    ("episode_length", "steps survived", 0),
+    ("forward_distance_rate", "forward distance", 2),
+)
+MODES = (("final_", "stochastic"), ("final_det_", "deterministic"))
+#: the progress.csv columns that record whether an episode earned a sparse reward
+EARNED_COLUMNS = ("success_rate", "eval_success_rate", "eval_det_success_rate")
+
+
+def first_earned(seed_dir: Path) -> float | None:
+    """The environment steps of a seed's first record of an episode that earned a sparse
+    reward (training batch or evaluation, either mode), or None if none did."""
+    for row in read_progress(seed_dir / "progress.csv"):
+        if any((row.get(c) or 0.0) > 0 for c in EARNED_COLUMNS):
+            return float(row["env_steps"] or 0.0)
+    return None
+
+
+def configuration_finals(config_dir: Path) -> dict[str, Any]:
+    """One configuration's finished seeds: each measure in each mode (mean, 95% CI), and the
+    seeds that ever earned a sparse reward (Wilson 95%) with the steps of their first."""
+    done = [d for d in seed_folders(config_dir) if (d / "summary.json").exists()]
+    summaries = [read_summary(d / "summary.json") for d in done]
+    out: dict[str, Any] = {"seeds": len(summaries)}
+    for prefix, mode in MODES:
+        keys = [f"{prefix}{key}" for key, _, _ in FINAL_MEASURES]
+        if summaries and all(k in s for s in summaries for k in keys):
+            out[mode] = {
+                key: mean_interval([s[f"{prefix}{key}"] for s in summaries])
+                for key, _, _ in FINAL_MEASURES
+            }
+    firsts = [first_earned(d) for d in done]
+    earned = sum(f is not None for f in firsts)
+    out["ever_earned"] = {
+        "seeds": earned,
+        "of": len(firsts),
+        "ci95": list(proportion_ci(earned, len(firsts))) if firsts else None,
+        "first_steps": firsts,
+    }
+    return out
+
+
+def _cell(stat: dict[str, Any], digits: int) -> str:
+    lo, hi = stat["ci95"]
+    return f"{stat['mean']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def finals_table(folders: dict[str, Path]) -> tuple[str, dict[str, Any]]:
+    """The markdown table of every configuration's final policies (one row per
+    configuration and mode) and its numbers, by label."""
+    numbers = {label: configuration_finals(folder) for label, folder in folders.items()}
+    heads = "".join(f" {h} [95% CI] |" for _, h, _ in FINAL_MEASURES)
+    lines = [
+        "| configuration | mode | seeds |" + heads + " seeds ever earning a sparse reward "
+        "[Wilson 95%] | steps at the first (median) |",
+        "|---|---|---|" + "---|" * len(FINAL_MEASURES) + "---|---|",
+    ]
+    for label, n in numbers.items():
+        ever = n["ever_earned"]
+        firsts = [f for f in ever["first_steps"] if f is not None]
+        ci = ever["ci95"] or [0.0, 1.0]
+        earned = (
+            f" {ever['seeds']}/{ever['of']} [{ci[0]:.2f}, {ci[1]:.2f}] "
+            f"| {f'{np.median(firsts):.3g}' if firsts else 'never'} |"
+        )
+        for _, mode in MODES:
+            if mode not in n:
+                continue
+            cells = "".join(
+                f" {_cell(n[mode][key], digits)} |" for key, _, digits in FINAL_MEASURES
+            )
+            lines.append(f"| {label} | {mode} | {n['seeds']} |{cells}{earned}")
+            earned = " | |"  # the seed counts once per configuration
+    return "\n".join(lines) + "\n", numbers
+
+
+__all__ = ["FINAL_MEASURES", "configuration_finals", "finals_table", "first_earned"]

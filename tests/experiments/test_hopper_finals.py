@@ -1,0 +1,74 @@
+"""The final-policy table of a Hopper figure: both modes, and the seeds that ever earned a
+sparse reward (first record, Wilson interval)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from htspg.experiments.hopper_finals import FINAL_MEASURES, configuration_finals, finals_table
+from htspg.experiments.store import write_json, write_progress
+from htspg.stats import proportion_ci
+
+COLUMNS = ["iteration", "env_steps", "success_rate", "eval_success_rate", "eval_det_success_rate"]
+
+
+def _seed(
+    folder: Path, rows: list[tuple[int, float, float | None, float | None]], final: float
+) -> None:
+    """A finished seed: progress rows (env steps, training success, eval success both modes)
+    and a summary whose every final measure is ``final``."""
+    folder.mkdir(parents=True)
+    table = [
+        {"iteration": i, "env_steps": steps, "success_rate": train, "eval_success_rate": ev,
+         "eval_det_success_rate": ev}
+        for i, (steps, train, ev, _) in enumerate(rows)
+    ]  # fmt: skip
+    write_progress(folder / "progress.csv", table, COLUMNS)
+    summary = {"seed": 0, "env_steps": rows[-1][0], "iterations": len(rows)}
+    for key, _, _ in FINAL_MEASURES:
+        summary[f"final_{key}"] = final
+        summary[f"final_det_{key}"] = final + 1.0
+    write_json(folder / "summary.json", summary)
+
+
+def test_seeds_that_ever_earned_and_both_modes(tmp_path: Path) -> None:
+    """Seed 0 first earns in a training batch at 200 steps, seed 1 in an evaluation at 300,
+    seed 2 never: 2/3 with the Wilson interval; each mode's measures are their own."""
+    config = tmp_path / "logo-cauchy"
+    _seed(
+        config / "seed_0",
+        [(100, 0.0, 0.0, None), (200, 0.2, None, None), (300, 0.0, 0.0, None)],
+        1.0,
+    )
+    _seed(config / "seed_1", [(100, 0.0, 0.0, None), (300, 0.0, 0.4, None)], 2.0)
+    _seed(config / "seed_2", [(100, 0.0, 0.0, None), (300, 0.0, 0.0, None)], 3.0)
+    numbers = configuration_finals(config)
+    ever = numbers["ever_earned"]
+    assert (ever["seeds"], ever["of"]) == (2, 3)
+    assert ever["first_steps"] == [200.0, 300.0, None]
+    assert ever["ci95"] == pytest.approx(list(proportion_ci(2, 3)))
+    assert numbers["stochastic"]["episode_length"]["mean"] == pytest.approx(2.0)
+    assert numbers["deterministic"]["episode_length"]["mean"] == pytest.approx(3.0)
+    table, by_label = finals_table({"LOGO (Cauchy)": config})
+    assert "| LOGO (Cauchy) | stochastic | 3 |" in table
+    assert "| LOGO (Cauchy) | deterministic | 3 |" in table
+    assert "2/3 [" in table and "| 250 |" in table  # the median of the first steps
+    assert by_label["LOGO (Cauchy)"] == numbers
+
+
+def test_unfinished_seeds_are_left_out(tmp_path: Path) -> None:
+    """A seed without a summary (still running) counts in neither the measures nor the seeds
+    that earned."""
+    config = tmp_path / "trpo-gaussian"
+    _seed(config / "seed_0", [(100, 0.0, 0.0, None)], 1.0)
+    running = config / "seed_1"
+    running.mkdir(parents=True)
+    write_progress(
+        running / "progress.csv", [{"iteration": 0, "env_steps": 0, "success_rate": 1.0}], COLUMNS
+    )
+    numbers = configuration_finals(config)
+    assert numbers["seeds"] == 1
+    assert numbers["ever_earned"]["of"] == 1 and numbers["ever_earned"]["seeds"] == 0
+    assert "never" in finals_table({"TRPO (Gaussian)": config})[0]
