@@ -212,12 +212,22 @@ def _add_tune(sub: Any) -> None:
     tn = sub.add_parser(
         "tune",
         help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
-        description="Run every entry's six candidate settings on tuning seeds 100-104 with a "
-        "quarter of the figure's budget and store the winners in "
-        "src/htspg/experiments/tuned/<figure>.json.",
+        description="Run every entry's candidate settings on tuning seeds 100-104 (the same "
+        "number and budget for every tuned entry: six at a quarter of the figure's budget for "
+        "the 1-D figures; hopper: the scale, then the step size, 200 iterations each) and "
+        "store the winners in src/htspg/experiments/tuned/<figure>.json.",
     )
-    tn.add_argument("figure", help="parametrization, sparse-1d or beyond-paper")
+    tn.add_argument(
+        "figure", help="parametrization, sparse-1d, beyond-paper, hopper-heavy-tailed or hopper"
+    )
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
+    tn.add_argument(
+        "--seeds-per-job",
+        type=_positive_int,
+        default=None,
+        help="tuning seeds a job trains together (default: all five of a candidate; 1 "
+        "balances two workers better when the candidates are few and long)",
+    )
     _add_executor_arguments(tn)
 
 
@@ -516,7 +526,13 @@ def _tune(args: argparse.Namespace) -> int:
 
     executor = make_executor(args.executor, args.workers, args.address)
     command = "htspg tune " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""
-    record = tune(args.figure, Path(args.out) / args.figure, executor=executor, command=command)
+    record = tune(
+        args.figure,
+        Path(args.out) / args.figure,
+        executor=executor,
+        command=command,
+        seeds_per_job=args.seeds_per_job,
+    )
     for key, entry in record["entries"].items():
         print(f"{key}: {entry['chosen']}", file=sys.stderr)
     return 0

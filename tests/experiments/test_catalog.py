@@ -1,8 +1,16 @@
-"""Figure definitions: pendulum-long's budget and tuned values, the backend override."""
+"""Figure definitions: pendulum-long's budget and tuned values, the backend override, and
+the tuning machinery the figures share (one or more stages, entries that take another's
+tuned values)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import pytest
+
+from htspg.errors import HtspgError
 from htspg.experiments import catalog
+from htspg.experiments.tuning import tune, tuning_budget, tuning_jobs
 
 
 def test_pendulum_long_is_the_sparse_1d_pendulum_panel_at_ten_times_the_budget() -> None:
@@ -31,3 +39,54 @@ def test_pendulum_long_is_the_sparse_1d_pendulum_panel_at_ten_times_the_budget()
 def test_with_backend_sets_every_entry() -> None:
     fig = catalog.with_backend(catalog.figure("sparse-1d", quick=True), "numpy")
     assert {e.overrides["backend"] for e in fig.entries} == {"numpy"}
+
+
+def test_one_stage_figures_keep_their_six_candidates_and_budget() -> None:
+    """The staged search is `hopper`'s alone: `sparse-1d` still tunes every entry with six
+    candidates at a quarter of its budget, in one stage, ranked by success first."""
+    fig = catalog.figure("sparse-1d", tuned=False)
+    jobs = tuning_jobs("sparse-1d", Path("unused"), catalog.TUNING_SEEDS)
+    assert len(jobs) == 6 * len(fig.entries) == 6 * len(catalog.tuned_entries(fig))
+    assert tuning_budget("sparse-1d").startswith("a quarter of the figure's")
+    earlier = {
+        key: {"chosen": candidate, "candidates": [{"overrides": candidate}]}
+        for key, _, candidate, _ in jobs
+    }
+    assert tuning_jobs("sparse-1d", Path("unused"), catalog.TUNING_SEEDS, 1, earlier) == []
+    assert "sparse-1d" not in catalog.TUNING_SCORES  # success rate first, then the return
+
+
+def test_tuned_overrides_are_an_entrys_own_or_shared_or_none(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An entry runs its own tuned values; a NOT_TUNED one the named values of its source
+    entry, or none at all."""
+    chosen = {"a": {"chosen": {"sigma": 0.02, "lr": 1e-8}}, "b": {"chosen": {"lr": 5.0}}}
+    monkeypatch.setitem(catalog.NOT_TUNED, "fig", {"b": ("a", ("sigma",)), "c": None})
+    assert catalog.tuned_overrides("fig", "a", chosen) == {"sigma": 0.02, "lr": 1e-8}
+    assert catalog.tuned_overrides("fig", "b", chosen) == {"sigma": 0.02}
+    assert catalog.tuned_overrides("fig", "c", chosen) == {}
+    assert catalog.tuned_overrides("other", "b", chosen) == {"lr": 5.0}
+
+
+def test_a_figure_that_takes_anothers_tuning_is_not_tuned_itself(tmp_path: Path) -> None:
+    with pytest.raises(HtspgError, match="htspg tune sparse-1d"):
+        tune("pendulum-long", tmp_path)
+
+
+def test_tune_command_passes_its_seeds_per_job(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`htspg tune hopper --seeds-per-job 1` (one tuning seed a job, for two workers) reaches
+    the tuning; without the flag a job trains all five seeds of a candidate."""
+    from htspg import cli
+    from htspg.experiments import tuning
+
+    calls: list[int | None] = []
+
+    def fake_tune(name: str, out: Path, **kwargs: object) -> dict[str, object]:
+        calls.append(kwargs["seeds_per_job"])  # type: ignore[arg-type]
+        return {"entries": {}}
+
+    monkeypatch.setattr(tuning, "tune", fake_tune)
+    assert cli.main(["tune", "hopper", "--out", "unused", "--seeds-per-job", "1"]) == 0
+    assert cli.main(["tune", "hopper", "--out", "unused"]) == 0
+    assert calls == [1, None]

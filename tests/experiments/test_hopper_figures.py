@@ -1,18 +1,23 @@
-"""The Sparse Hopper figures end to end at a tiny budget: panels, survival table, frames."""
+"""The Sparse Hopper figures: their entries, budgets and tuning, and end to end at a tiny
+budget (panels, final-policy tables, survival table, frames)."""
 
 from __future__ import annotations
 
 import ctypes.util
+import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from htspg.envs import TASKS
+from htspg.errors import HtspgError
 from htspg.experiments import catalog, hopper_report
-from htspg.experiments.figures import Figure, run_figure
+from htspg.experiments.executors import Executor, JobResult
+from htspg.experiments.figures import Entry, Figure, run_figure
 from htspg.experiments.store import write_json
-from htspg.experiments.tuning import tuning_jobs
+from htspg.experiments.tuning import tune, tuning_budget, tuning_jobs
 
 TINY = {
     "hidden": (8,),
@@ -33,30 +38,197 @@ def _tiny(fig: Figure, **budget: int) -> Figure:
     return replace(fig, entries=tuple(entries))
 
 
-def test_hopper_figures_are_defined_but_not_in_reproduce_all() -> None:
-    """`reproduce all` stays the 1-D set; the Hopper figures have 5 seeds and their budgets."""
+def _by_key(fig: Figure) -> dict[str, Entry]:
+    return {catalog.entry_key(e): e for e in fig.entries}
+
+
+def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> None:
+    """`hopper` (not in `reproduce all`): per family Algorithm 1, + baseline and + adam, all
+    with the converged BC warm start and guidance; HT-SPG (Cauchy) without demonstrations;
+    LOGO with its own settings. 10 seeds, 5·10⁵ steps per seed for every entry, 10
+    evaluations; the labels say which row is Algorithm 1 and which are variants."""
     assert "hopper" not in catalog.FIGURE_NAMES
-    hopper = catalog.figure("hopper")
-    assert hopper.seeds == tuple(range(5))
-    assert {e.overrides["max_env_steps"] for e in hopper.entries} == {TASKS["hopper"].budget}
-    labels = [e.display() for e in hopper.entries]
-    assert any("LOGO" in x for x in labels) and any("no demonstrations" in x for x in labels)
+    fig = catalog.figure("hopper", tuned=False)
+    assert fig.seeds == tuple(range(10))
+    entries = _by_key(fig)
+    tags = ("alg1", "baseline", "adam")
+    assert set(entries) == {
+        *(f"hopper/htspg-{f}-{t}" for f in ("cauchy", "gaussian") for t in tags),
+        "hopper/htspg-cauchy-no-demos",
+        "hopper/logo-gaussian",
+    }
+    assert {e.overrides["max_env_steps"] for e in fig.entries} == {500_000}
+    assert {e.overrides["eval_every_steps"] for e in fig.entries} == {50_000}
+    for family, name in (("cauchy", "Cauchy"), ("gaussian", "Gaussian")):
+        faithful = entries[f"hopper/htspg-{family}-alg1"]
+        assert faithful.display() == f"HT-SPG ({name}), Algorithm 1"
+        for key, value in catalog.HOPPER_DEMONSTRATIONS.items():
+            assert faithful.overrides[key] == value
+        assert faithful.overrides["bc_holdout"] > 0 and faithful.overrides["bc_steps"] >= 10_000
+        assert "optimizer" not in faithful.overrides and "baseline" not in faithful.overrides
+        for tag, added in (("baseline", {"baseline"}), ("adam", {"optimizer", "lr"})):
+            variant = entries[f"hopper/htspg-{family}-{tag}"]
+            assert variant.display() == f"HT-SPG ({name}) + {tag} (variant)"
+            changed = {
+                k for k, v in variant.overrides.items() if v != faithful.overrides.get(k)
+            }
+            assert changed == {*added, "tag"}  # the variant's option and nothing else
+    no_demos = entries["hopper/htspg-cauchy-no-demos"]
+    assert not no_demos.overrides.get("bc_warm_start") and not no_demos.overrides.get("guidance")
+    assert no_demos.display() == "HT-SPG (Cauchy), Algorithm 1, no demonstrations"
+    logo = entries["hopper/logo-gaussian"].overrides
+    assert (logo["batch_size"], logo["min_batch_steps"]) == (5, 5000)
+    assert len(fig.comparisons) == 7
+    assert all(set(pair) <= set(entries) for pair in fig.comparisons)
     quick = catalog.figure("hopper", quick=True)
-    assert quick.entries[0].overrides["max_env_steps"] == 100_000
-    snaps = catalog.figure("hopper-snapshots")
-    assert {e.policy for e in snaps.entries} == {"cauchy", "gaussian"}
-    assert {e.overrides["iterations"] for e in snaps.entries} == {400}
-    assert all("max_env_steps" not in e.overrides for e in snaps.entries)
+    assert {e.overrides["max_env_steps"] for e in quick.entries} == {50_000}
+    assert quick.quick_seeds == 3 and "3 seeds by default" in quick.description
 
 
-def test_hopper_figure_writes_its_four_panels(tmp_path: Path) -> None:
-    """A tiny `hopper` figure writes the usual outputs plus the four-panel Hopper PNG."""
+def test_snapshots_are_hoppers_algorithm_1_at_iteration_400_with_its_tuned_values() -> None:
+    """`hopper-snapshots`: the Cauchy's and the Gaussian's Algorithm 1 of `hopper` (the same
+    entry keys, so the same tuned values), 400 iterations instead of a step budget."""
+    hopper = _by_key(catalog.figure("hopper", tuned=False))
+    snaps = catalog.figure("hopper-snapshots", tuned=False)
+    assert catalog.tuned_source("hopper-snapshots") == "hopper"
+    assert [catalog.entry_key(e) for e in snaps.entries] == list(catalog.HOPPER_FAMILY_PAIR)
+    budget = {"max_env_steps", "iterations", "eval_every_steps", "eval_every"}
+    for e in snaps.entries:
+        same = hopper[catalog.entry_key(e)]
+        assert {k: v for k, v in e.overrides.items() if k not in budget} == {
+            k: v for k, v in same.overrides.items() if k not in budget
+        }
+        assert e.display() == same.display()
+        assert e.overrides["iterations"] == 400 and "max_env_steps" not in e.overrides
+    assert snaps.comparisons == (catalog.HOPPER_FAMILY_PAIR,)
+    quick = catalog.figure("hopper-snapshots", quick=True)
+    assert {e.overrides["iterations"] for e in quick.entries} == {40}
+    assert quick.quick_seeds == 3
+
+
+def test_hopper_tuning_searches_each_familys_scale_then_step_size() -> None:
+    """Stage 0: σ ∈ {0.1, 0.05, 0.02} and a learned log σ, each at the same η/σ²; stage 1:
+    five η/σ² at the winner's σ, the middle one the winner itself; then nothing. The same
+    candidates for both families' Algorithm 1, and only those two entries are tuned."""
+    fig = catalog.figure("hopper", tuned=False)
+    tuned = catalog.tuned_entries(fig)
+    assert [catalog.entry_key(e) for e in tuned] == list(catalog.HOPPER_FAMILY_PAIR)
+    firsts = [catalog.tuning_candidates(e, "hopper") for e in tuned]
+    assert firsts[0] == firsts[1] and len(firsts[0]) == 4
+    assert {(c["sigma"], c["learn_sigma"]) for c in firsts[0]} == {
+        (0.1, False),
+        (0.05, False),
+        (0.02, False),
+        (0.05, True),
+    }
+    ratios = [c["lr"] / c["sigma"] ** 2 for c in firsts[0]]
+    assert ratios == pytest.approx([3e-5] * 4)
+    for winner in firsts[0]:
+        seconds = [catalog.tuning_candidates(e, "hopper", 1, winner) for e in tuned]
+        assert seconds[0] == seconds[1] and len(seconds[0]) == 5
+        assert winner in seconds[0]  # the middle step size is the stage-0 run
+        scales = {(c["sigma"], c["learn_sigma"]) for c in seconds[0]}
+        assert scales == {(winner["sigma"], winner["learn_sigma"])}
+        steps = sorted(c["lr"] / winner["sigma"] ** 2 for c in seconds[0])
+        assert steps == pytest.approx([3e-6, 1e-5, 3e-5, 9e-5, 3e-4], rel=0.01)
+        assert catalog.tuning_candidates(tuned[0], "hopper", 2, winner) == []
+    # a figure tuned in one stage has nothing after it
+    sparse = catalog.figure("sparse-1d", tuned=False).entries[0]
+    assert len(catalog.tuning_candidates(sparse)) == 6
+    assert catalog.tuning_candidates(sparse, "sparse-1d", 1, {"lr": 1e-5}) == []
+
+
+def test_hopper_tuning_jobs_run_200_iterations_on_the_tuning_seeds() -> None:
+    """Stage 0 of `htspg tune hopper`: the four scales of each family's Algorithm 1, 200
+    iterations per seed on seeds 100-104 (no step budget), 4 evaluations and the final."""
+    jobs = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS)
+    assert len(jobs) == 2 * 4  # two families × four scales, a candidate's seeds in one job
+    for _, _, candidate, job in jobs:
+        c = job.config
+        assert (c.iterations, c.max_env_steps, c.eval_every, c.eval_every_steps) == (200, 0, 50, 0)
+        assert c.seeds == catalog.TUNING_SEEDS and c.bc_holdout == 0.2 and c.bc_warm_start
+        assert (c.sigma, c.learn_sigma, c.algo_params["lr"]) == tuple(candidate.values())
+        assert c.algo_params["optimizer"] == "sgd" and not c.algo_params["baseline"]
+        assert c.algo_params["guidance"] == 0.1
+    single = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS, seeds_per_job=1)
+    assert len(single) == 2 * 4 * 5
+    assert tuning_budget("hopper") == "200 iterations per seed"
+
+
+class _Scored(Executor):
+    """Pretends to train: each seed's final return peaks at σ = 0.05 and η/σ² = 10⁻⁵."""
+
+    name = "scored"
+
+    def __init__(self) -> None:
+        self.ran: list[tuple[str, float, bool, float]] = []
+
+    def _execute(self, todo, report, progress):  # noqa: ANN001, ANN202
+        out = {}
+        for i, job in todo:
+            c = job.config
+            rho = c.algo_params["lr"] / c.sigma**2
+            ret = 100 - 50 * abs(math.log10(c.sigma / 0.05)) - 20 * abs(math.log10(rho / 1e-5))
+            ret -= 5 * c.learn_sigma + (5 if c.policy == "gaussian" else 0)
+            self.ran.append((c.policy, c.sigma, c.learn_sigma, c.algo_params["lr"]))
+            seeds = [{"final_success_rate": 1.0, "final_mean_return": ret + s % 2} for s in c.seeds]
+            out[i] = JobResult(job, "done", {"seeds": seeds})
+        return out
+
+
+def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`htspg tune hopper`, its runs faked: 4 + 4 runs per family (the stage-0 winner is not
+    run again), each family's winner stored with every candidate's stage and scores; the
+    variants and the run without demonstrations take their Algorithm 1's values as
+    NOT_TUNED says (+ adam only σ), LOGO none, and the snapshots the same as `hopper`."""
+    executor = _Scored()
+    record = tune(
+        "hopper", tmp_path, executor=executor, write_to=tmp_path / "hopper.json", progress=False
+    )
+    assert len(executor.ran) == len(set(executor.ran)) == 2 * (4 + 4)
+    assert json.loads((tmp_path / "hopper.json").read_text()) == record
+    assert record["budget"] == "200 iterations per seed"
+    assert record["score"].startswith("mean final return")
+    assert set(record["entries"]) == set(catalog.HOPPER_FAMILY_PAIR)
+    best = {"sigma": 0.05, "learn_sigma": False, "lr": 2.5e-08}
+    for tuned in record["entries"].values():
+        assert tuned["chosen"] == best
+        assert [c["stage"] for c in tuned["candidates"]] == [0] * 4 + [1] * 4
+        assert all(np.isfinite(c["mean_final_mean_return"]) for c in tuned["candidates"])
+    monkeypatch.setattr(catalog, "load_tuned", lambda name: record if name == "hopper" else {})
+    entries = _by_key(catalog.figure("hopper"))
+    for family in ("cauchy", "gaussian"):
+        for tag in ("alg1", "baseline"):
+            overrides = entries[f"hopper/htspg-{family}-{tag}"].overrides
+            assert {k: overrides[k] for k in best} == best
+        adam = entries[f"hopper/htspg-{family}-adam"].overrides
+        assert (adam["sigma"], adam["optimizer"]) == (0.05, "adam")
+        assert adam["lr"] == catalog.HOPPER_ADAM_LR  # its own units: not Algorithm 1's η
+    assert entries["hopper/htspg-cauchy-no-demos"].overrides["lr"] == best["lr"]
+    assert "sigma" not in entries["hopper/logo-gaussian"].overrides
+    for e in catalog.figure("hopper-snapshots").entries:
+        assert {k: e.overrides[k] for k in best} == best
+    with pytest.raises(HtspgError, match="htspg tune hopper"):
+        tune("hopper-snapshots", tmp_path / "snaps", executor=executor)
+
+
+def test_hopper_figure_writes_its_panels_finals_and_comparisons(tmp_path: Path) -> None:
+    """A tiny `hopper` (every entry, variants included, trained) writes the usual outputs,
+    the Hopper metrics PNG, the final-policy table in both modes and the seven comparisons."""
     fig = _tiny(catalog.figure("hopper"), max_env_steps=300, eval_every_steps=150)
     results = run_figure(fig, tmp_path, seeds=(0, 1), progress=False)
     assert (tmp_path / "hopper-metrics.png").stat().st_size > 10_000
     final = results["hopper"]["at_common_end"]
     assert set(final) == {e.display() for e in fig.entries}
     assert "eval_episode_length" in next(iter(final.values()))
+    assert len(results["comparisons"]["pairs"]) == len(fig.comparisons) == 7
+    md = (tmp_path / "hopper.md").read_text()
+    assert "| HT-SPG (Cauchy), Algorithm 1 | deterministic | 2 |" in md
+    assert "| HT-SPG (Gaussian) + adam (variant) | stochastic | 2 |" in md
+    bc = json.loads((tmp_path / "runs/hopper/htspg-cauchy-alg1/seed_0/bc.json").read_text())
+    assert bc["holdout"]["steps"] > 0 and bc["patience"] == 200
 
 
 @pytest.mark.skipif(

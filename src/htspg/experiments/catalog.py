@@ -2,8 +2,9 @@
 and the tuned hyperparameters stored beside them in ``tuned/<figure>.json``.
 
 Every entry of a figure gets the same environment-step budget per seed (``max_env_steps``)
-and the same tuning budget: six candidate settings of its step size (and β or α where it has
-one), scored on tuning seeds 100–104, which are never reported.
+and every tuned entry the same tuning budget: six candidate settings of its step size (and β
+or α where it has one; TRPO and LOGO three initial scales; ``hopper`` a scale-then-step
+search), scored on tuning seeds 100–104, which are never reported.
 """
 
 from __future__ import annotations
@@ -24,17 +25,33 @@ REPORT_SEEDS = tuple(range(10))
 #: here, a thousand times fewer than HT-SPG on the 1-D tasks, so its quick figure takes a tenth
 FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025, "beyond-paper": 0.05}
 #: figures that give their tasks a multiple of the task's budget (``hopper-heavy-tailed``:
-#: half of Hopper's 10⁶ steps, so that 60 runs and their tuning fit in 2.5 hours of 2 cores)
-FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0, "hopper-heavy-tailed": 0.5}
+#: half of Hopper's 10⁶ steps, so that 60 runs and their tuning fit in 2.5 hours of 2 cores;
+#: ``hopper``: half too, where LOGO has begun to succeed; with its tuning and the snapshots
+#: ≈ 2.9 hours of 2 cores at the throughput measured, issue 11 asks for at most 3,
+#: docs/design.md §7)
+FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0, "hopper-heavy-tailed": 0.5, "hopper": 0.5}
 #: figures whose evaluations per run differ from the usual 40 (a Hopper evaluation plays up
-#: to 1000-step episodes in both modes)
-FIGURE_EVALUATIONS = {"hopper-heavy-tailed": 20}
+#: to 1000-step episodes in both modes: in ``hopper``'s 80 runs 40 would cost more than the
+#: training of an entry)
+FIGURE_EVALUATIONS = {"hopper-heavy-tailed": 20, "hopper": 10}
 #: figures tuned with another fraction of their step budget than their ``--quick`` version's
 #: (``hopper-heavy-tailed``: half, three candidates; LOGO's success starts after about
 #: 4·10⁵ steps, so a tenth would score every candidate at zero)
 TUNING_FACTORS = {"hopper-heavy-tailed": 0.5}
+#: figures tuned with a number of iterations per seed rather than a share of their step
+#: budget (``hopper``: the 200 of issue 11, more than the ≈ 80 that the figure's 5·10⁵ steps
+#: hold, so that a step size that erodes the warm start slowly is seen to)
+TUNING_ITERATIONS = {"hopper": 200}
+#: evaluations of a run tuned by iterations: only the final one scores, so few
+TUNING_EVALUATIONS = 4
+#: what a figure's tuning ranks its candidates by, then breaks ties with (summary keys, the
+#: mean over the tuning seeds); ``hopper``: the sparse return first, since every warm-started
+#: candidate reaches 2.0 past its start in almost every episode, so success cannot tell them
+#: apart
+TUNING_SCORES = {"hopper": ("final_mean_return", "final_success_rate")}
+DEFAULT_TUNING_SCORE = ("final_success_rate", "final_mean_return")
 #: figures that take the tuned values of another figure (the same entries at another budget)
-TUNED_FROM = {"pendulum-long": "sparse-1d"}
+TUNED_FROM = {"pendulum-long": "sparse-1d", "hopper-snapshots": "hopper"}
 #: the SB3 PPO policies of ``peers-heavy-tailed``: SB3's own Gaussian, and two htspg families
 PPO_FAMILIES = {
     "gaussian": "PPO (SB3, Gaussian)",
@@ -47,6 +64,9 @@ FULL_BUDGET_TUNING = ("beyond-paper",)
 #: ``hopper-snapshots`` trains for a number of iterations (the paper's 400), not steps
 SNAPSHOT_ITERATIONS = 400
 SNAPSHOT_QUICK_ITERATIONS = 40
+#: the seeds of ``hopper --quick`` and ``hopper-snapshots --quick`` by default: each
+#: warm-started seed fits its BC first (≈ 20 s), so 10 seeds would take more than 10 minutes
+HOPPER_QUICK_SEEDS = 3
 SIGMAS = (0.01, 0.05, 0.1)
 FAMILY_LABELS = {
     "gaussian": "Gaussian",
@@ -69,8 +89,16 @@ def budget_overrides(
 ) -> dict[str, Any]:
     """The step budget of a task (environment steps simulated per seed, all batches, the same
     for every entry of a panel), an iteration cap it never reaches, evaluations spaced by
-    steps; ``tuning``: the budget the figure is tuned with (its ``TUNING_FACTORS`` share,
-    else its quick one)."""
+    steps; ``tuning``: the budget the figure is tuned with (its ``TUNING_ITERATIONS``, else
+    its ``TUNING_FACTORS`` share, else its quick one)."""
+    if tuning and figure_name in TUNING_ITERATIONS:
+        iterations = TUNING_ITERATIONS[figure_name]
+        return {
+            "iterations": iterations,
+            "max_env_steps": 0,
+            "eval_every": iterations // TUNING_EVALUATIONS,
+            "eval_every_steps": 0,
+        }
     factor = quick_factor(env, figure_name) if quick else 1.0
     if tuning:
         factor = TUNING_FACTORS.get(figure_name, quick_factor(env, figure_name))
@@ -216,53 +244,150 @@ def _parametrization_entries() -> list[Entry]:
     return entries
 
 
-#: HT-SPG on Sparse Hopper: a Cauchy (or Gaussian) policy of scale 0.1 around an MLP 64-64;
-#: with demonstrations, warm-started by behaviour cloning and guided by −log D with weight
-#: 0.1 under LOGO's δ schedule. Fewer evaluation episodes than the 1-D tasks': a Hopper
-#: episode may last 1000 steps.
+#: HT-SPG on Sparse Hopper: a policy around an MLP 64-64, B = 16; σ and η here are the
+#: untuned starting values, which ``htspg tune hopper`` replaces per family. Fewer evaluation
+#: episodes than the 1-D tasks': a Hopper episode may last 1000 steps.
 HOPPER_HTSPG = {"sigma": 0.1, "lr": 1e-6, "eval_episodes": 5, "final_eval_episodes": 20}
-HOPPER_DEMONSTRATIONS = {"bc_warm_start": True, "guidance": 0.1}
+#: the demonstrations under the fair protocol (issue 11): behaviour cloning to convergence —
+#: the last of the 5 episodes held out, stopped 200 steps after its best held-out
+#: log-likelihood; 14 fits measured took 2 700–9 500 Adam steps, so the cap of 20 000 is
+#: there only against a fit that never settles — and the guidance term, w_0 = 0.1 on LOGO's
+#: schedule
+HOPPER_DEMONSTRATIONS = {
+    "bc_warm_start": True,
+    "bc_holdout": 0.2,
+    "bc_patience": 200,
+    "bc_steps": 20_000,
+    "guidance": 0.1,
+}
+#: the tag of HT-SPG's faithful Algorithm 1 on Hopper (its tuned values are stored under it)
+HOPPER_ALGORITHM_1 = "alg1"
+#: + adam's step size, in parameter units and not tuned (the 3-hour plan has no room for a
+#: grid of its own, docs/design.md §7): the Adam rate at which the prototype's REINFORCE step
+#: roughly held a behaviour-cloned Hopper policy, where 3·10⁻⁴ degraded it (§5)
+HOPPER_ADAM_LR = 3e-5
+#: the labelled variants of Algorithm 1 in ``hopper``: tag → (what each adds, its label)
+HOPPER_VARIANTS = {
+    "baseline": ({"baseline": True}, "+ baseline (variant)"),
+    "adam": ({"optimizer": "adam", "lr": HOPPER_ADAM_LR}, "+ adam (variant)"),
+}
+#: HT-SPG's families on Hopper, each tuned on its own
+HOPPER_FAMILIES = ("cauchy", "gaussian")
+#: LOGO on Hopper: its settings (docs/design.md §4) except the batch — chunks of 5 episodes
+#: up to 5000 steps an iteration, a quarter of LOGO's 20 000, so that a budget of 10⁶ steps
+#: holds 200 iterations; not tuned
+HOPPER_LOGO = {
+    "batch_size": 5,
+    "min_batch_steps": 5000,
+    "eval_episodes": 5,
+    "final_eval_episodes": 20,
+}
+
+
+def hopper_algorithm_1(family: str) -> Entry:
+    """HT-SPG's faithful Algorithm 1 on Sparse Hopper with the converged BC warm start and
+    guidance: the row of ``hopper`` and ``hopper-snapshots`` that keeps its name."""
+    overrides = {**HOPPER_HTSPG, **HOPPER_DEMONSTRATIONS, "tag": HOPPER_ALGORITHM_1}
+    label = f"HT-SPG ({FAMILY_LABELS[family]}), Algorithm 1"
+    return Entry("hopper", "htspg", family, overrides, label=label)
 
 
 def _hopper_entries() -> list[Entry]:
-    return [
-        Entry(
-            "hopper",
-            "htspg",
-            "cauchy",
-            {**HOPPER_HTSPG, **HOPPER_DEMONSTRATIONS, "tag": "bc-guided"},
-            label="HT-SPG (Cauchy), BC warm start + guidance",
+    """Per family, Algorithm 1 and its + baseline and + adam variants (converged BC warm
+    start + guidance); HT-SPG (Cauchy) without demonstrations; LOGO (Gaussian)."""
+    entries = []
+    for family in HOPPER_FAMILIES:
+        faithful = hopper_algorithm_1(family)
+        entries.append(faithful)
+        for tag, (extra, suffix) in HOPPER_VARIANTS.items():
+            overrides = {**faithful.overrides, **extra, "tag": tag}
+            label = f"HT-SPG ({FAMILY_LABELS[family]}) {suffix}"
+            entries.append(Entry("hopper", "htspg", family, overrides, label=label))
+    no_demos = {**HOPPER_HTSPG, "tag": "no-demos"}
+    label = "HT-SPG (Cauchy), Algorithm 1, no demonstrations"
+    entries.append(Entry("hopper", "htspg", "cauchy", no_demos, label=label))
+    entries.append(Entry("hopper", "logo", "gaussian", dict(HOPPER_LOGO), "LOGO (Gaussian)"))
+    return entries
+
+
+def _hopper_key(family: str, tag: str) -> str:
+    return f"hopper/htspg-{family}-{tag}"
+
+
+#: the entries ``htspg tune`` leaves alone, by figure: entry key → (the entry whose tuned
+#: values it runs with, which of them), or None (its own settings). ``hopper``: each variant
+#: runs its family's Algorithm 1 σ (+ baseline also its η, so that the baseline is the only
+#: change; + adam keeps its own step size, which is in other units); the run without
+#: demonstrations the Cauchy's; LOGO its own settings
+NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
+    "hopper": {
+        **{
+            _hopper_key(family, tag): (_hopper_key(family, HOPPER_ALGORITHM_1), names)
+            for family in HOPPER_FAMILIES
+            for tag, names in (
+                ("baseline", ("sigma", "learn_sigma", "lr")),
+                ("adam", ("sigma", "learn_sigma")),
+            )
+        },
+        _hopper_key("cauchy", "no-demos"): (
+            _hopper_key("cauchy", HOPPER_ALGORITHM_1),
+            ("sigma", "learn_sigma", "lr"),
         ),
-        Entry(
-            "hopper",
-            "htspg",
-            "cauchy",
-            {**HOPPER_HTSPG, "bc_warm_start": True, "tag": "bc"},
-            label="HT-SPG (Cauchy), BC warm start",
-        ),
-        Entry(
-            "hopper",
-            "htspg",
-            "cauchy",
-            {**HOPPER_HTSPG, "tag": "no-demos"},
-            label="HT-SPG (Cauchy), no demonstrations",
-        ),
-        # LOGO: its settings (docs/design.md §4) except the batch — chunks of 5 episodes up to 5000
-        # steps an iteration, a quarter of LOGO's 20 000, so that the budget holds 200
-        # iterations
-        Entry(
-            "hopper",
-            "logo",
-            "gaussian",
-            {
-                "batch_size": 5,
-                "min_batch_steps": 5000,
-                "eval_episodes": 5,
-                "final_eval_episodes": 20,
-            },
-            label="LOGO (Gaussian)",
-        ),  # fmt: skip
-    ]
+        "hopper/logo-gaussian": None,
+    }
+}
+#: the Cauchy's Algorithm 1 against the Gaussian's (``hopper`` and ``hopper-snapshots``)
+HOPPER_FAMILY_PAIR = (
+    _hopper_key("cauchy", HOPPER_ALGORITHM_1),
+    _hopper_key("gaussian", HOPPER_ALGORITHM_1),
+)
+#: ``hopper``'s comparisons: each variant against its Algorithm 1, the two families'
+#: Algorithm 1 against each other, and each against LOGO
+HOPPER_PAIRS = (
+    *(
+        (_hopper_key(family, tag), _hopper_key(family, HOPPER_ALGORITHM_1))
+        for family in HOPPER_FAMILIES
+        for tag in HOPPER_VARIANTS
+    ),
+    HOPPER_FAMILY_PAIR,
+    *(
+        (_hopper_key(family, HOPPER_ALGORITHM_1), "hopper/logo-gaussian")
+        for family in HOPPER_FAMILIES
+    ),
+)
+#: ``htspg tune hopper``'s search for each family's Algorithm 1, in two stages (issue 11):
+#: first the scale — σ ∈ {0.1, 0.05, 0.02}, and log σ learned from 0.05 (the warm start
+#: fits it too) — each at the middle step size per σ², then five step sizes per σ² at the
+#: chosen scale (the middle one is the first stage's run, reused). Gradients scale like
+#: 1/σ², so η/σ² fixes how far a step moves the mean action in units of σ: 3·10⁻⁵ moves it
+#: by about 0.03σ, and the five span 0.003σ–0.3σ (η = 10⁻⁶ at σ = 0.1, the old setting,
+#: among them; η = 3·10⁻⁶ and 10⁻⁵ at σ = 0.1 wore the warm start down in a probe)
+HOPPER_SIGMAS = (0.1, 0.05, 0.02)
+HOPPER_LEARNED_SIGMA0 = 0.05
+HOPPER_STEP_PER_SIGMA2 = 3e-5
+HOPPER_STEP_FACTORS = (1 / 10, 1 / 3, 1.0, 3.0, 10.0)
+#: figures whose HT-SPG entries are tuned scale first, then step size
+SCALE_THEN_STEP = ("hopper",)
+
+
+def scaled_candidate(sigma: float, learn_sigma: bool, factor: float = 1.0) -> dict[str, Any]:
+    """A candidate at scale ``sigma`` (the initial one when learned) whose step size is
+    ``factor`` times the middle step size per σ², :data:`HOPPER_STEP_PER_SIGMA2` (three
+    significant digits, so that the same point is the same dict in both stages)."""
+    lr = float(f"{factor * HOPPER_STEP_PER_SIGMA2 * sigma**2:.3g}")
+    return {"sigma": sigma, "learn_sigma": learn_sigma, "lr": lr}
+
+
+def scale_then_step(stage: int, winner: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The candidates of a scale-then-step search at ``stage``: the scales (0), the step
+    sizes at the scale of the best so far, ``winner`` (1), then none."""
+    if stage == 0:
+        fixed = [scaled_candidate(sigma, False) for sigma in HOPPER_SIGMAS]
+        return [*fixed, scaled_candidate(HOPPER_LEARNED_SIGMA0, True)]
+    if stage == 1 and winner is not None:
+        sigma, learned = winner["sigma"], winner["learn_sigma"]
+        return [scaled_candidate(sigma, learned, m) for m in HOPPER_STEP_FACTORS]
+    return []
 
 
 #: ``hopper-heavy-tailed``'s families: LOGO's Gaussian and two heavy tails
@@ -304,16 +429,8 @@ HEAVY_TAILED_PAIRS = tuple(
 
 
 def _snapshot_entries() -> list[Entry]:
-    return [
-        Entry(
-            "hopper",
-            "htspg",
-            family,
-            {**HOPPER_HTSPG, **HOPPER_DEMONSTRATIONS, "tag": "snapshot"},
-            label=f"HT-SPG ({family.capitalize()}), BC warm start + guidance",
-        )
-        for family in ("cauchy", "gaussian")
-    ]
+    """``hopper``'s Algorithm 1 of each family: the same entries (and tuned values)."""
+    return [hopper_algorithm_1(family) for family in HOPPER_FAMILIES]
 
 
 def _peers_heavy_tailed_entries() -> list[Entry]:
@@ -349,17 +466,22 @@ def _hopper_figures() -> dict[str, Figure]:
     return {
         "hopper": Figure(
             "hopper",
-            "Sparse Hopper: HT-SPG (Cauchy) with demonstrations vs LOGO with the same "
-            "demonstrations, and HT-SPG with a BC warm start only and without demonstrations",
+            "Sparse Hopper, fair protocol: HT-SPG's Algorithm 1 and its + baseline and + adam "
+            "variants (Cauchy and Gaussian, converged BC warm start + guidance, σ and η tuned "
+            "per family), HT-SPG without demonstrations, and LOGO with the same "
+            "demonstrations",
             tuple(_hopper_entries()),
-            seeds=tuple(range(5)),
+            comparisons=HOPPER_PAIRS,
+            quick_seeds=HOPPER_QUICK_SEEDS,
         ),
         "hopper-snapshots": Figure(
             "hopper-snapshots",
-            "Sparse Hopper snapshots: Cauchy vs Gaussian HT-SPG policies trained the same way "
-            "(BC warm start + guidance), evaluated at iteration 400",
+            "Sparse Hopper snapshots: HT-SPG's Algorithm 1 with a Cauchy and a Gaussian policy "
+            "(converged BC warm start + guidance, each family's tuned σ and η), evaluated at "
+            "iteration 400",
             tuple(_snapshot_entries()),
-            seeds=tuple(range(5)),
+            comparisons=(HOPPER_FAMILY_PAIR,),
+            quick_seeds=HOPPER_QUICK_SEEDS,
         ),
         "hopper-heavy-tailed": Figure(
             "hopper-heavy-tailed",
@@ -481,9 +603,18 @@ FIGURE_NAMES = ("parametrization", "sparse-1d")
 UNTUNED_FIGURES = ("headline", "peers-heavy-tailed")
 
 
-def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
-    """Six candidate settings for an entry: its step size, and β or α where it has one; for
-    TRPO and LOGO (no step size), three initial scales σ0."""
+def tuning_candidates(
+    entry: Entry, figure_name: str = "", stage: int = 0, winner: dict[str, Any] | None = None
+) -> list[dict[str, Any]]:
+    """The candidate settings of an entry at a stage of its figure's tuning (none: the
+    search is over). Stage 0 of most figures is the only one: six candidates of the step
+    size, and β or α where it has one; for TRPO and LOGO (no step size), three initial
+    scales σ0. An HT-SPG entry of a :data:`SCALE_THEN_STEP` figure is searched in two
+    stages, :func:`scale_then_step`, the second around ``winner``, the best so far."""
+    if figure_name in SCALE_THEN_STEP and entry.algo == "htspg":
+        return scale_then_step(stage, winner)
+    if stage:
+        return []
     # the task's untuned default: tuning must not start from its own earlier result
     untuned = defaults_for(entry.env, entry.algo, entry.policy, tuned=False)
     if entry.algo in ("trpo", "logo"):
@@ -497,6 +628,30 @@ def tuning_candidates(entry: Entry) -> list[dict[str, Any]]:
         return [{"lr": lr * m, "alpha": a} for a in (0.5, 0.9) for m in (1 / 3, 1, 3)]
 
     return [{"lr": lr * m} for m in (1 / 10, 1 / 3, 1, 3, 10, 30)]
+
+
+def tuned_entries(fig: Figure) -> list[Entry]:
+    """The entries of ``fig`` that ``htspg tune`` tunes: all but the SB3 peers (SB3's or
+    rl-zoo3's settings) and the figure's :data:`NOT_TUNED` ones."""
+    skipped = NOT_TUNED.get(fig.name, {})
+    return [e for e in fig.entries if e.algo not in PEERS and entry_key(e) not in skipped]
+
+
+def tuned_overrides(
+    figure_name: str, key: str, chosen: dict[str, dict[str, Any]]
+) -> dict[str, Any]:
+    """The tuned values that entry ``key`` of a figure runs with, from ``chosen`` (the
+    ``entries`` of its stored tuning): its own, or for a :data:`NOT_TUNED` entry those it
+    takes from another entry (none when it keeps its own settings)."""
+    shared = NOT_TUNED.get(tuned_source(figure_name), {})
+    if key not in shared:
+        return dict(chosen.get(key, {}).get("chosen", {}))
+    taken = shared[key]
+    if taken is None:
+        return {}
+    source, names = taken
+    values = chosen.get(source, {}).get("chosen", {})
+    return {k: v for k, v in values.items() if k in names}
 
 
 def figure(name: str, quick: bool = False, tuned: bool = True, tuning: bool = False) -> Figure:
@@ -518,7 +673,7 @@ def figure(name: str, quick: bool = False, tuned: bool = True, tuning: bool = Fa
             overrides = dict(e.overrides)  # the headline figure runs the plain defaults
         if name == "hopper-snapshots":
             overrides = {**e.overrides, **snapshot_overrides(quick)}
-        overrides.update(chosen.get(entry_key(e), {}).get("chosen", {}))
+        overrides.update(tuned_overrides(name, entry_key(e), chosen))
         entries.append(replace(e, overrides=overrides))
     suffix = ""
     if quick and name != "headline":
@@ -529,7 +684,10 @@ def figure(name: str, quick: bool = False, tuned: bool = True, tuning: bool = Fa
         if fig.quick_seeds:
             suffix = f" (quick: {share} of the step budget, {fig.quick_seeds} seeds by default)"
     if quick and name == "hopper-snapshots":
-        suffix = f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400)"
+        suffix = (
+            f" (quick: {SNAPSHOT_QUICK_ITERATIONS} iterations, not 400, {fig.quick_seeds} seeds "
+            "by default)"
+        )
     return replace(fig, entries=tuple(entries), description=fig.description + suffix)
 
 
