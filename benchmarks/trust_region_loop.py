@@ -35,6 +35,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from hopper_throughput import BareGymnasium  # noqa: E402  (this folder: the same reference)
 
 import htspg.algorithms.trpo as trpo_module  # noqa: E402
 import htspg.trust_region as trust_region  # noqa: E402
@@ -134,23 +135,6 @@ def _all_patched(wraps: list[tuple[Any, str, Any]]) -> Iterator[None]:
         yield
 
 
-def bare_gymnasium(seconds: float, seed: int = 0) -> float:
-    """Steps/s of ``gymnasium.make("Hopper-v5")`` with random actions."""
-    import gymnasium as gym
-
-    env = gym.make("Hopper-v5")
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for _ in range(100):
-            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-            if terminated or truncated:
-                env.reset()
-        steps += 100
-    return steps / (time.perf_counter() - start)
-
-
 def report(loop: Loop, steps: int, seconds: float, iterations: int, bare: float) -> None:
     """One loop's line: s/iteration, steps/s, ratio to bare Gymnasium, and the phase shares."""
     sec = dict(loop.timers.seconds)
@@ -178,7 +162,8 @@ def main() -> None:
             loop = Loop(algo, family)
             loop.run(1)  # warm-up: imports, the networks' first allocations, quadrature rules
             loop.timers.seconds.clear()
-            bare_rates.append(bare_gymnasium(5.0))
+            steps, seconds = BareGymnasium().run(5.0)
+            bare_rates.append(steps / seconds)
             steps, seconds = loop.run(args.iterations)
             report(loop, steps, seconds, args.iterations, bare_rates[-1])
     print(f"bare gymnasium Hopper-v5, random actions: {np.mean(bare_rates):.0f} steps/s "
