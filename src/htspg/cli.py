@@ -182,7 +182,8 @@ def _add_reproduce(sub: Any) -> None:
     )
     r.add_argument(
         "--seeds",
-        help="a number of seeds (0..N-1) or a list like 0-9 (default 10; beyond-paper --quick: 3)",
+        help="a number of seeds (0..N-1) or a list like 0-9 (default 10; with --quick, "
+        "beyond-paper, hopper and hopper-snapshots: 3)",
     )
     r.add_argument(
         "--quick",
