@@ -170,8 +170,10 @@ def write_strip(rows: dict[str, Episode], path: Path | str, frames_per_row: int 
     return Path(path)
 
 
-#: a GIF beside a strip: every 4th step at 25 frames/s (a 1000-step episode in 10 s)
+#: a GIF beside a strip: every 4th step at 25 frames/s (a 1000-step episode in 10 s), 160 px
+#: (the strip shows its frames at 160 px as well; the GIFs of a figure stay a few MB)
 GIF_EVERY = 4
+GIF_SIZE = 160
 
 
 def gif_name(label: str) -> str:
@@ -185,8 +187,8 @@ def strip(
 ) -> dict[str, int]:
     """Render one episode of each run, write the strip (and, with ``gif_dir``, each episode
     as a GIF named by :func:`gif_name`), return the steps each survived."""
-    every = 10 if gif_dir is None else GIF_EVERY
-    episodes = {label: play(run, seed=seed, every=every) for label, run in runs.items()}
+    every, size = (10, 240) if gif_dir is None else (GIF_EVERY, GIF_SIZE)
+    episodes = {label: play(run, seed=seed, every=every, size=size) for label, run in runs.items()}
     write_strip(episodes, path)
     for label, episode in episodes.items() if gif_dir is not None else ():
         write_video(episode.frames, Path(gif_dir) / gif_name(label))
