@@ -392,14 +392,9 @@ def scale_then_step(stage: int, winner: dict[str, Any] | None) -> list[dict[str,
 
 #: ``hopper-heavy-tailed``'s families: LOGO's Gaussian and two heavy tails
 HEAVY_TAILED_FAMILIES = {"gaussian": "Gaussian", "cauchy": "Cauchy", "student-t": "Student-t ν=2"}
-#: TRPO's and LOGO's batches in ``hopper-heavy-tailed``: as ``hopper``'s LOGO (chunks of 5
-#: episodes up to 5000 steps an iteration)
-HEAVY_TAILED_BATCH = {
-    "batch_size": 5,
-    "min_batch_steps": 5000,
-    "eval_episodes": 5,
-    "final_eval_episodes": 20,
-}
+#: TRPO's and LOGO's batches and evaluations in ``hopper-heavy-tailed``: ``hopper``'s LOGO's
+#: (chunks of 5 episodes up to 5000 steps an iteration)
+HEAVY_TAILED_BATCH = HOPPER_LOGO
 #: the initial scales σ0 ``htspg tune hopper-heavy-tailed`` tries for each family (log σ is
 #: learned from there); LOGO's own σ0 = 1 first, so that where all candidates score alike
 #: (no sparse reward at all) LOGO's default is kept
