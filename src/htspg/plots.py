@@ -114,6 +114,11 @@ def legend_columns(labels: list[str], width_in: float, most: int) -> int:
     return max(1, min(most, len(labels), fits))
 
 
+def deterministic_column(column: str) -> str:
+    """The deterministic evaluation's column of an ``eval_*`` column (``eval_det_*``)."""
+    return column.replace("eval_", "eval_det_", 1)
+
+
 def plot_metric_curves(
     curves: dict[str, tuple[Array, dict[str, Array]]],
     path: Path,
@@ -140,7 +145,7 @@ def plot_metric_curves(
             n_seeds = len(values[metric])
             (line,) = ax.plot(steps, point, label=f"{label} (n={n_seeds})")
             ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
-            det = values.get(metric.replace("eval_", "eval_det_", 1))
+            det = values.get(deterministic_column(metric))
             if det is not None:
                 point, lo, hi = bootstrap_ci(det)
                 ax.plot(steps, point, color=line.get_color(), ls="--", lw=1.2)

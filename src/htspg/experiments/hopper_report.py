@@ -21,7 +21,7 @@ from htspg.experiments.curves import last_eval_steps, load_metric, seed_folders
 from htspg.experiments.hopper_finals import finals_table
 from htspg.experiments.runfolder import load_run
 from htspg.experiments.store import atomic_write_text, read_progress, read_summary
-from htspg.plots import plot_metric_curves
+from htspg.plots import deterministic_column, plot_metric_curves
 from htspg.rollout import draw_noise, rollout
 from htspg.stats import cluster_interval
 
@@ -42,10 +42,11 @@ def hopper_outputs(
     final: dict[str, Any] = {}
     for label, folder in folders.items():
         values = {}
+        recorded = recorded_columns(folder)
         for metric in metrics:
             steps, values[metric] = load_metric(folder, metric, end)
             det = deterministic_column(metric)
-            if has_column(folder, det):
+            if det in recorded:
                 _, values[det] = load_metric(folder, det, end)
         curves[label] = (steps, values)
         final[label] = {
@@ -133,17 +134,15 @@ def _append(md: Path, text: str) -> None:
     atomic_write_text(md, (md.read_text() if md.exists() else "") + text)
 
 
-def deterministic_column(column: str) -> str:
-    """The deterministic evaluation's column of an ``eval_*`` column (``eval_det_*``)."""
-    return column.replace("eval_", "eval_det_", 1)
-
-
-def has_column(config_dir: Path, column: str) -> bool:
-    """Whether every seed's progress.csv of a configuration records ``column``."""
-    folders = seed_folders(config_dir)
-    return bool(folders) and all(
-        any(r.get(column) is not None for r in read_progress(d / "progress.csv")) for d in folders
-    )
+def recorded_columns(config_dir: Path) -> set[str]:
+    """The progress.csv columns that every seed of a configuration records a value in (each
+    table read once)."""
+    recorded: set[str] | None = None
+    for d in seed_folders(config_dir):
+        rows = read_progress(d / "progress.csv")
+        here = {c for r in rows for c, v in r.items() if v is not None}
+        recorded = here if recorded is None else recorded & here
+    return recorded or set()
 
 
 def survival(config_dir: Path, episodes: int) -> dict[str, Any]:
