@@ -75,19 +75,29 @@ def quadrature_kl(
     The first term is ``E[log f(ε)] − log σ_p`` for the family's standard density f, the same
     for every state: it is summed once over the nodes, so only ``log q`` is evaluated at the
     nodes of every state and action dimension."""
-    eps, weight = _rule(family, nodes or kl_nodes(family), QUADRATURE_RANGE)
+    n = nodes or kl_nodes(family)
+    eps, weight = _rule(family, n, QUADRATURE_RANGE)
     shape = (-1, *([1] * p.loc.dim()))
     points = p.loc + p.scale * torch.from_numpy(eps).view(shape)
     log_q = (q.log_prob(points) * torch.from_numpy(weight).view(shape)).sum(0)
-    return _mean_log_f(family, eps, weight) - torch.log(p.scale) - log_q
+    return _mean_log_f(family, n) - torch.log(p.scale) - log_q
 
 
-def _mean_log_f(family: Family, eps: Array, weight: Array) -> float:
-    """E[log f(ε)] of the family's standard density f on a quadrature rule."""
-    one = torch.ones(1, dtype=torch.float64)
-    standard = family.distribution(0.0 * one, one)
-    with torch.no_grad():
-        return float(standard.log_prob(torch.from_numpy(eps)) @ torch.from_numpy(weight))
+_MEAN_LOG_F: dict[tuple[str, tuple[float, ...], int], float] = {}
+
+
+def _mean_log_f(family: Family, nodes: int) -> float:
+    """E[log f(ε)] of the family's standard density f on its ``nodes``-node rule, computed
+    once per family and rule (every line-search KL of every state uses it)."""
+    key = (family.name, tuple(family.scipy_args), nodes)
+    if key not in _MEAN_LOG_F:
+        eps, weight = _rule(family, nodes, QUADRATURE_RANGE)
+        one = torch.ones(1, dtype=torch.float64)
+        standard = family.distribution(0.0 * one, one)
+        with torch.no_grad():
+            log_f = standard.log_prob(torch.from_numpy(eps)) @ torch.from_numpy(weight)
+        _MEAN_LOG_F[key] = float(log_f)
+    return _MEAN_LOG_F[key]
 
 
 #: the node counts :func:`kl_nodes` tries, and the relative agreement it asks of them (the
