@@ -25,6 +25,7 @@ from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import DamagedFileError, HtspgError
 from htspg.experiments import stopping
+from htspg.experiments.clone_cache import cache_folder, cached_fit, fit_key
 from htspg.experiments.config import (
     TrainConfig,
     earlier_fingerprint,
@@ -252,13 +253,18 @@ def warm_start(
     """θ0 behaviour-cloned on the demonstrations (docs/design.md §4), the fit recorded in the
     seed's ``bc.json``. With ``obs_norm`` the observation statistics start from the
     demonstrations' observations, so that the fit is of the location the first iteration
-    plays rather than one whose inputs the first training batch would re-standardize."""
+    plays rather than one whose inputs the first training batch would re-standardize. A fit
+    another run of the same output folder made already is loaded (:mod:`clone_cache`)."""
     demos = comp.demonstrations
     assert demos is not None
     rows = np.zeros(len(demos.obs), dtype=np.int64)
     theta0 = comp.policy.observe(theta0[None], demos.obs, rows)[0]
-    fit = clone(
-        comp.policy, theta0, demos, config.bc_steps, config.bc_holdout, config.bc_patience
+    fit = cached_fit(
+        cache_folder(folder),
+        fit_key(config, theta0, demos),
+        lambda: clone(
+            comp.policy, theta0, demos, config.bc_steps, config.bc_holdout, config.bc_patience
+        ),
     )
     settings = {
         "max_steps": config.bc_steps,

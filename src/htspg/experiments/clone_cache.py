@@ -1,0 +1,111 @@
+"""Behaviour-cloning fits shared by the runs of one output folder.
+
+A warm start's fit is a deterministic function of θ0, the policy, the demonstrations and the
+fit's settings, and it draws from no random stream (:mod:`htspg.imitation`). Runs that differ
+only in what happens after the warm start — on ``hopper``, a family's Algorithm 1, + baseline
+and + adam rows on one seed; in its step-size tuning, the candidates at one scale — would each
+repeat the same 10–40 s of Adam (docs/design.md §7). The first run that needs a fit stores it
+in ``OUT/<env>/.bc-fits/<key>.npz`` and the others load it, so every number is the one a fresh
+fit gives. Two processes that need the same fit at once both fit it and write the same file
+atomically. A damaged file is fitted again and replaced.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from htspg.demos import Demonstrations
+from htspg.errors import HtspgError
+from htspg.experiments.config import TrainConfig
+from htspg.experiments.store import load_checkpoint, save_checkpoint
+from htspg.imitation import CloneFit, FitQuality
+
+#: raised whenever :func:`htspg.imitation.clone`'s arithmetic changes, so that fits stored
+#: by an earlier version are not taken for the new one's
+FIT_REVISION = 1
+CACHE_FOLDER = ".bc-fits"
+#: the configuration fields the policy and its fit depend on (θ0 and the data come as arrays)
+FIT_FIELDS = (
+    "env",
+    "policy",
+    "family_params",
+    "sigma",
+    "learn_sigma",
+    "location",
+    "hidden",
+    "obs_norm",
+    "bc_steps",
+    "bc_holdout",
+    "bc_patience",
+)
+
+
+def fit_key(config: TrainConfig, theta0: np.ndarray, demos: Demonstrations) -> str:
+    """The hex digest naming the fit of ``theta0`` on ``demos`` under ``config``'s policy and
+    behaviour-cloning settings (and this fit revision and torch version)."""
+    settings = {name: getattr(config, name) for name in FIT_FIELDS}
+    header = {"revision": FIT_REVISION, "torch": torch.__version__, **settings}
+    digest = hashlib.sha256(json.dumps(header, sort_keys=True, default=list).encode())
+    for array in (theta0, demos.obs, demos.action, demos.episode_length):
+        contiguous = np.ascontiguousarray(array)
+        digest.update(f"{contiguous.dtype}{contiguous.shape}".encode())
+        digest.update(contiguous.tobytes())
+    return digest.hexdigest()
+
+
+def cache_folder(seed_folder: Path) -> Path:
+    """The fit cache of the output folder a seed's run folder ``OUT/<env>/<config>/seed_k``
+    belongs to: ``OUT/<env>/.bc-fits``."""
+    return Path(seed_folder).parent.parent / CACHE_FOLDER
+
+
+def cached_fit(folder: Path, key: str, fit: Callable[[], CloneFit]) -> CloneFit:
+    """The fit stored under ``key`` in ``folder``; if there is none (or it is damaged), the
+    one ``fit()`` makes, stored there first."""
+    path = folder / f"{key}.npz"
+    if path.exists():
+        try:
+            return _load(path, key)
+        except HtspgError:
+            print(
+                f"htspg: note: the stored fit {path} cannot be read; fitting again", file=sys.stderr
+            )
+    result = fit()
+    _save(path, key, result)
+    return result
+
+
+def _save(path: Path, key: str, result: CloneFit) -> None:
+    held = None if result.holdout is None else vars(result.holdout)
+    meta = {
+        "key": key,
+        "steps_run": result.steps_run,
+        "best_step": result.best_step,
+        "train": vars(result.train),
+        "holdout": held,
+    }
+    save_checkpoint(path, {"theta": result.theta}, meta)
+
+
+def _load(path: Path, key: str) -> CloneFit:
+    arrays, meta = load_checkpoint(path)
+    try:
+        if meta["key"] != key:
+            raise ValueError(f"it holds the fit {meta['key']}")
+        held = meta["holdout"]
+        return CloneFit(
+            theta=arrays["theta"],
+            steps_run=int(meta["steps_run"]),
+            best_step=int(meta["best_step"]),
+            train=FitQuality(**meta["train"]),
+            holdout=None if held is None else FitQuality(**held),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise HtspgError(f"behaviour-cloning fit {path} is damaged ({exc})") from exc
