@@ -3,6 +3,7 @@ sparse reward (first record, Wilson interval)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -15,10 +16,14 @@ COLUMNS = ["iteration", "env_steps", "success_rate", "eval_success_rate", "eval_
 
 
 def _seed(
-    folder: Path, rows: list[tuple[int, float, float | None, float | None]], final: float
+    folder: Path,
+    rows: list[tuple[int, float, float | None, float | None]],
+    final: float,
+    final_success: float = 0.0,
 ) -> None:
     """A finished seed: progress rows (env steps, training success, eval success both modes)
-    and a summary whose every final measure is ``final``."""
+    and a summary whose every final measure is ``final`` but its success (both modes),
+    ``final_success``."""
     folder.mkdir(parents=True)
     table = [
         {"iteration": i, "env_steps": steps, "success_rate": train, "eval_success_rate": ev,
@@ -30,6 +35,7 @@ def _seed(
     for key, _, _ in FINAL_MEASURES:
         summary[f"final_{key}"] = final
         summary[f"final_det_{key}"] = final + 1.0
+    summary["final_success_rate"] = summary["final_det_success_rate"] = final_success
     write_json(folder / "summary.json", summary)
 
 
@@ -56,6 +62,20 @@ def test_seeds_that_ever_earned_and_both_modes(tmp_path: Path) -> None:
     assert "| LOGO (Cauchy) | deterministic | 3 |" in table
     assert "2/3 [" in table and "| 250 |" in table  # the median of the first steps
     assert by_label["LOGO (Cauchy)"] == numbers
+
+
+@pytest.mark.parametrize("mode", ["final_success_rate", "final_det_success_rate"])
+def test_a_seed_earning_only_in_its_final_evaluation_counts_at_its_end(
+    tmp_path: Path, mode: str
+) -> None:
+    """No training batch or periodic evaluation earned, but the final evaluation in one mode
+    did: the seed counts, first at its last environment step (as ever_succeeded counts it)."""
+    folder = tmp_path / "logo-student-t" / "seed_0"
+    _seed(folder, [(100, 0.0, 0.0, None), (400, 0.0, 0.0, None)], 1.0)
+    summary = json.loads((folder / "summary.json").read_text())
+    write_json(folder / "summary.json", {**summary, mode: 0.05})
+    ever = configuration_finals(folder.parent)["ever_earned"]
+    assert (ever["seeds"], ever["first_steps"]) == (1, [400.0])
 
 
 def test_unfinished_seeds_are_left_out(tmp_path: Path) -> None:

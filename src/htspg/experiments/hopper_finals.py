@@ -6,8 +6,11 @@ sampling its actions (stochastic) and once acting on its location (deterministic
 measure's row is the mean over seeds with its 95% percentile-bootstrap interval. A seed
 *ever earned a sparse reward* when any episode it recorded got 2.0 past its start: a training
 batch (``progress.csv``'s on-policy batch of each iteration — for TRPO and LOGO the first
-chunk of B episodes) or any evaluation, in either mode; its share of the seeds has a Wilson
-interval, and the environment steps of a seed's first such record are given.
+chunk of B episodes), any periodic evaluation or the final one, in either mode; its share of
+the seeds has a Wilson interval, and the environment steps of a seed's first such record are
+given. So the count includes every seed the comparison table counts as ever succeeding (its
+evaluations, :func:`htspg.experiments.comparisons.ever_succeeded`) and the seeds that earned
+only in a training batch.
 """
 
 from __future__ import annotations
@@ -32,14 +35,19 @@ FINAL_MEASURES = (
 MODES = (("final_", "stochastic"), ("final_det_", "deterministic"))
 #: the progress.csv columns that record whether an episode earned a sparse reward
 EARNED_COLUMNS = ("success_rate", "eval_success_rate", "eval_det_success_rate")
+#: the summary.json keys that record it for the final evaluations
+EARNED_FINAL_KEYS = ("final_success_rate", "final_det_success_rate")
 
 
-def first_earned(seed_dir: Path) -> float | None:
-    """The environment steps of a seed's first record of an episode that earned a sparse
-    reward (training batch or evaluation, either mode), or None if none did."""
+def first_earned(seed_dir: Path, summary: dict[str, Any]) -> float | None:
+    """The environment steps of a finished seed's first record of an episode that earned a
+    sparse reward (training batch, periodic or final evaluation, either mode), or None if
+    none did; ``summary`` is the seed's summary.json (the final evaluations, at its end)."""
     for row in read_progress(seed_dir / "progress.csv"):
         if any((row.get(c) or 0.0) > 0 for c in EARNED_COLUMNS):
             return float(row["env_steps"] or 0.0)
+    if any((summary.get(k) or 0.0) > 0 for k in EARNED_FINAL_KEYS):
+        return float(summary["env_steps"])
     return None
 
 
@@ -56,7 +64,7 @@ def configuration_finals(config_dir: Path) -> dict[str, Any]:
                 key: mean_interval([s[f"{prefix}{key}"] for s in summaries])
                 for key, _, _ in FINAL_MEASURES
             }
-    firsts = [first_earned(d) for d in done]
+    firsts = [first_earned(d, s) for d, s in zip(done, summaries, strict=True)]
     earned = sum(f is not None for f in firsts)
     out["ever_earned"] = {
         "seeds": earned,

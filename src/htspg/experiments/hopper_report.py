@@ -60,8 +60,9 @@ def hopper_outputs(
         out / f"{name}.md",
         "\n## The final policies, both evaluation modes\n\n" + table + "\n"
         "Each seed's final policy on its fresh evaluation episodes; a seed ever earned a sparse "
-        "reward when a recorded training batch or any evaluation had an episode 2.0 past the "
-        "start.\n",
+        "reward when a recorded training batch or any evaluation (the final one included) had "
+        "an episode 2.0 past the start — so this count can exceed the table above's seeds ever "
+        "succeeding, which counts evaluations only.\n",
     )
     if name == "hopper-heavy-tailed":
         report["frames"] = extremes_strip(out, name, folders)
