@@ -111,18 +111,50 @@ def play(
     return Episode(frames, frame_steps, t, total)
 
 
+#: colours of a GIF's one palette: the sky, the floor's two squares and the body's shades
+#: need far fewer than 256, and one palette for all frames lets unchanged pixels compress
+GIF_COLORS = 64
+#: frames, evenly spaced, whose colours the palette is fitted to
+PALETTE_SAMPLES = 8
+
+
+def gif_bytes(frames: list[Frame], fps: int = 25) -> bytes:
+    """The frames as a looping GIF at ``fps``: one palette of :data:`GIF_COLORS` colours,
+    fitted to a few frames spread over the episode, without dithering (a dithered floor
+    changes in every frame, which is what makes a GIF large) — about a third of the size
+    of per-frame palettes."""
+    from PIL import Image
+
+    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)).convert("RGB") for f in frames]
+    sample = images[:: max(1, len(images) // PALETTE_SAMPLES)]
+    width, height = images[0].size
+    montage = Image.new("RGB", (width, height * len(sample)))
+    for i, image in enumerate(sample):
+        montage.paste(image, (0, height * i))
+    palette = montage.quantize(colors=GIF_COLORS)
+    indexed = [image.quantize(palette=palette, dither=Image.Dither.NONE) for image in images]
+    buffer = io.BytesIO()
+    indexed[0].save(
+        buffer,
+        format="GIF",
+        save_all=True,
+        append_images=indexed[1:],
+        duration=int(1000 / fps),
+        loop=0,
+        optimize=True,
+    )
+    return buffer.getvalue()
+
+
 def write_video(frames: list[Frame], path: Path | str, fps: int = 25) -> Path:
     """Write frames as a GIF (Pillow) or an MP4 (imageio's ffmpeg plugin)."""
     path = Path(path)
     suffix = path.suffix.lower()
     path.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".gif":
-        from PIL import Image
+        from htspg.atomic import atomic_write_bytes
 
-        images = [Image.fromarray(f) for f in frames]
-        images[0].save(
-            path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0
-        )
+        atomic_write_bytes(path, gif_bytes(frames, fps))
     elif suffix == ".mp4":
         try:
             import imageio.v2 as imageio
