@@ -26,6 +26,13 @@ from htspg.rollout import draw_noise, rollout
 from htspg.stats import cluster_interval
 
 SNAPSHOT_EPISODES = 20
+FINALS_HEADING = "\n## The final policies, both evaluation modes\n\n"
+FINALS_NOTE = (
+    "\nEach seed's final policy on its fresh evaluation episodes; a seed ever earned a sparse "
+    "reward when a recorded training batch or any evaluation (the final one included) had an "
+    "episode 2.0 past the start — so this count can exceed the table above's seeds ever "
+    "succeeding, which counts evaluations only.\n"
+)
 
 
 def hopper_outputs(
@@ -56,14 +63,7 @@ def hopper_outputs(
     plot_metric_curves(curves, png, metrics, description.split(":")[0])
     report: dict[str, Any] = {"metrics_png": str(png), "at_common_end": final, "end_steps": end}
     table, report["finals"] = finals_table(folders)
-    _append(
-        out / f"{name}.md",
-        "\n## The final policies, both evaluation modes\n\n" + table + "\n"
-        "Each seed's final policy on its fresh evaluation episodes; a seed ever earned a sparse "
-        "reward when a recorded training batch or any evaluation (the final one included) had "
-        "an episode 2.0 past the start — so this count can exceed the table above's seeds ever "
-        "succeeding, which counts evaluations only.\n",
-    )
+    _append(out / f"{name}.md", FINALS_HEADING + table + FINALS_NOTE)
     if name == "hopper-heavy-tailed":
         report["frames"] = extremes_strip(out, name, folders)
     if name == "hopper-snapshots":
