@@ -247,8 +247,9 @@ def test_killed_ray_worker_is_retried_and_nothing_is_duplicated(
     assert folder_contents(tmp_path) == long_reference
 
 
-def _pool_workers(parent: int) -> list[int]:
-    """The live process-pool workers (``spawn_main`` children) of process ``parent``."""
+def _pool_workers(parent: int, count: int = 1) -> list[int]:
+    """The live process-pool workers (``spawn_main`` children) of process ``parent``, once
+    there are at least ``count`` of them (before: none)."""
     workers = []
     for pid in _processes(sys.executable.encode()):
         try:
@@ -258,7 +259,7 @@ def _pool_workers(parent: int) -> list[int]:
             continue
         if b"spawn_main" in cmdline and ppid == str(parent) and state != "Z":
             workers.append(pid)
-    return workers
+    return workers if len(workers) >= count else []
 
 
 def _alive(pid: int) -> bool:
@@ -301,7 +302,9 @@ def test_killed_sweep_command_leaves_no_workers_and_resumes(
         stderr=subprocess.DEVNULL,
     )
     try:
-        workers = _wait_for(lambda: _pool_workers(driver.pid), 60, "the pool's workers")
+        # both workers: they start one after the other, and one found alone would leave the
+        # other unwatched, still holding its run folder's lock when the command is run again
+        workers = _wait_for(lambda: _pool_workers(driver.pid, 2), 60, "the pool's two workers")
         _kill_mid_run(Grid.from_dict(LONG).expand(out)[0].seed_dirs()[0], lambda: [driver.pid])
     finally:
         driver.kill()
