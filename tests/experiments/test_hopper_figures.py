@@ -43,15 +43,16 @@ def _by_key(fig: Figure) -> dict[str, Entry]:
 
 
 def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> None:
-    """`hopper` (not in `reproduce all`): per family Algorithm 1, + baseline and + adam, all
-    with the converged BC warm start and guidance; HT-SPG (Cauchy) without demonstrations;
+    """`hopper` (not in `reproduce all`): per family Algorithm 1, + baseline, + adam, + γ and
+    + constant guidance, all with the converged BC warm start and guidance; HT-SPG (Cauchy)
+    without demonstrations;
     LOGO with its own settings. 10 seeds, 5·10⁵ steps per seed for every entry, 10
     evaluations; the labels say which row is Algorithm 1 and which are variants."""
     assert "hopper" not in catalog.FIGURE_NAMES
     fig = catalog.figure("hopper", tuned=False)
     assert fig.seeds == tuple(range(10))
     entries = _by_key(fig)
-    tags = ("alg1", "baseline", "adam")
+    tags = ("alg1", "baseline", "adam", "gamma", "constant-guidance")
     assert set(entries) == {
         *(f"hopper/htspg-{f}-{t}" for f in ("cauchy", "gaussian") for t in tags),
         "hopper/htspg-cauchy-no-demos",
@@ -66,9 +67,14 @@ def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> Non
             assert faithful.overrides[key] == value
         assert faithful.overrides["bc_holdout"] > 0 and faithful.overrides["bc_steps"] >= 10_000
         assert "optimizer" not in faithful.overrides and "baseline" not in faithful.overrides
-        for tag, added in (("baseline", {"baseline"}), ("adam", {"optimizer", "lr"})):
+        for tag, added, words in (
+            ("baseline", {"baseline"}, "baseline"),
+            ("adam", {"optimizer", "lr"}, "adam"),
+            ("gamma", {"gamma"}, "γ = 0.995"),
+            ("constant-guidance", {"guidance_schedule"}, "constant guidance"),
+        ):
             variant = entries[f"hopper/htspg-{family}-{tag}"]
-            assert variant.display() == f"HT-SPG ({name}) + {tag} (variant)"
+            assert variant.display() == f"HT-SPG ({name}) + {words} (variant)"
             changed = {
                 k for k, v in variant.overrides.items() if v != faithful.overrides.get(k)
             }
@@ -78,7 +84,7 @@ def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> Non
     assert no_demos.display() == "HT-SPG (Cauchy), Algorithm 1, no demonstrations"
     logo = entries["hopper/logo-gaussian"].overrides
     assert (logo["batch_size"], logo["min_batch_steps"]) == (5, 5000)
-    assert len(fig.comparisons) == 7
+    assert len(fig.comparisons) == 2 * 4 + 1 + 2  # the variants, the families, vs LOGO
     assert all(set(pair) <= set(entries) for pair in fig.comparisons)
     quick = catalog.figure("hopper", quick=True)
     assert {e.overrides["max_env_steps"] for e in quick.entries} == {50_000}
@@ -200,7 +206,7 @@ def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
     monkeypatch.setattr(catalog, "load_tuned", lambda name: record if name == "hopper" else {})
     entries = _by_key(catalog.figure("hopper"))
     for family in ("cauchy", "gaussian"):
-        for tag in ("alg1", "baseline"):
+        for tag in ("alg1", "baseline", "gamma", "constant-guidance"):
             overrides = entries[f"hopper/htspg-{family}-{tag}"].overrides
             assert {k: overrides[k] for k in best} == best
         adam = entries[f"hopper/htspg-{family}-adam"].overrides
@@ -216,14 +222,14 @@ def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
 
 def test_hopper_figure_writes_its_panels_finals_and_comparisons(tmp_path: Path) -> None:
     """A tiny `hopper` (every entry, variants included, trained) writes the usual outputs,
-    the Hopper metrics PNG, the final-policy table in both modes and the seven comparisons."""
+    the Hopper metrics PNG, the final-policy table in both modes and the eleven comparisons."""
     fig = _tiny(catalog.figure("hopper"), max_env_steps=300, eval_every_steps=150)
     results = run_figure(fig, tmp_path, seeds=(0, 1), progress=False)
     assert (tmp_path / "hopper-metrics.png").stat().st_size > 10_000
     final = results["hopper"]["at_common_end"]
     assert set(final) == {e.display() for e in fig.entries}
     assert "eval_episode_length" in next(iter(final.values()))
-    assert len(results["comparisons"]["pairs"]) == len(fig.comparisons) == 7
+    assert len(results["comparisons"]["pairs"]) == len(fig.comparisons) == 11
     md = (tmp_path / "hopper.md").read_text()
     assert "| HT-SPG (Cauchy), Algorithm 1 | deterministic | 2 |" in md
     assert "| HT-SPG (Gaussian) + adam (variant) | stochastic | 2 |" in md

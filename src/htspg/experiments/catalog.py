@@ -266,10 +266,22 @@ HOPPER_ALGORITHM_1 = "alg1"
 #: grid of its own, docs/design.md §7): the Adam rate at which the prototype's REINFORCE step
 #: roughly held a behaviour-cloned Hopper policy, where 3·10⁻⁴ degraded it (§5)
 HOPPER_ADAM_LR = 3e-5
-#: the labelled variants of Algorithm 1 in ``hopper``: tag → (what each adds, its label)
+#: + γ's discount: the random horizon's mean, 198.5 steps at the paper's 0.99 (§3), leaves
+#: half the training trajectories without a sparse reward, which starts around step 150
+#: (issue 11's audit: 53% earn nothing); 0.995 doubles it to 398.5
+HOPPER_LONG_GAMMA = 0.995
+#: the labelled variants of Algorithm 1 in ``hopper``: tag → (what each adds, its label).
+#: Each changes one thing and runs its family's tuned σ (and, but for + adam, its η):
+#: a state-value baseline (§3), Adam on the tracked direction, a longer horizon, and the
+#: guidance weight held at w_0 rather than decayed by LOGO's rule on noisy returns
 HOPPER_VARIANTS = {
     "baseline": ({"baseline": True}, "+ baseline (variant)"),
     "adam": ({"optimizer": "adam", "lr": HOPPER_ADAM_LR}, "+ adam (variant)"),
+    "gamma": ({"gamma": HOPPER_LONG_GAMMA}, f"+ γ = {HOPPER_LONG_GAMMA} (variant)"),
+    "constant-guidance": (
+        {"guidance_schedule": "constant"},
+        "+ constant guidance (variant)",
+    ),
 }
 #: HT-SPG's families on Hopper, each tuned on its own
 HOPPER_FAMILIES = ("cauchy", "gaussian")
@@ -293,8 +305,9 @@ def hopper_algorithm_1(family: str) -> Entry:
 
 
 def _hopper_entries() -> list[Entry]:
-    """Per family, Algorithm 1 and its + baseline and + adam variants (converged BC warm
-    start + guidance); HT-SPG (Cauchy) without demonstrations; LOGO (Gaussian)."""
+    """Per family, Algorithm 1 and its labelled variants (:data:`HOPPER_VARIANTS`; all with
+    the converged BC warm start + guidance); HT-SPG (Cauchy) without demonstrations; LOGO
+    (Gaussian)."""
     entries = []
     for family in HOPPER_FAMILIES:
         faithful = hopper_algorithm_1(family)
@@ -316,8 +329,8 @@ def _hopper_key(family: str, tag: str) -> str:
 
 #: the entries ``htspg tune`` leaves alone, by figure: entry key → (the entry whose tuned
 #: values it runs with, which of them), or None (its own settings). ``hopper``: each variant
-#: runs its family's Algorithm 1 σ (+ baseline also its η, so that the baseline is the only
-#: change; + adam keeps its own step size, which is in other units); the run without
+#: runs its family's Algorithm 1 σ (and its η, so that the variant's option is the only
+#: change — but + adam, whose step size is in other units); the run without
 #: demonstrations the Cauchy's; LOGO its own settings
 NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
     "hopper": {
@@ -327,6 +340,8 @@ NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
             for tag, names in (
                 ("baseline", ("sigma", "learn_sigma", "lr")),
                 ("adam", ("sigma", "learn_sigma")),
+                ("gamma", ("sigma", "learn_sigma", "lr")),
+                ("constant-guidance", ("sigma", "learn_sigma", "lr")),
             )
         },
         _hopper_key("cauchy", "no-demos"): (
@@ -461,10 +476,10 @@ def _hopper_figures() -> dict[str, Figure]:
     return {
         "hopper": Figure(
             "hopper",
-            "Sparse Hopper, fair protocol: HT-SPG's Algorithm 1 and its + baseline and + adam "
-            "variants (Cauchy and Gaussian, converged BC warm start + guidance, σ and η tuned "
-            "per family), HT-SPG without demonstrations, and LOGO with the same "
-            "demonstrations",
+            "Sparse Hopper, fair protocol: HT-SPG's Algorithm 1 and its + baseline, + adam, "
+            "+ γ and + constant guidance variants (Cauchy and Gaussian, converged BC warm "
+            "start + guidance, σ and η tuned per family), HT-SPG without demonstrations, and "
+            "LOGO with the same demonstrations",
             tuple(_hopper_entries()),
             comparisons=HOPPER_PAIRS,
             quick_seeds=HOPPER_QUICK_SEEDS,
