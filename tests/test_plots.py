@@ -147,3 +147,15 @@ def test_a_configuration_keeps_its_colour_across_panels_and_the_legend_lists_all
     assert all(len(colours) == 1 for colours in seen.values())
     assert len({next(iter(c)) for c in seen.values()}) == 4  # four labels, four colours
     assert texts == ["x (n=3)", "y (n=3)", "z (n=3)", "w (n=3)"]
+
+
+def test_each_configuration_has_its_own_colour_even_beyond_ten() -> None:
+    """Up to ten labels keep matplotlib's default cycle (so the figures made so far keep
+    their colours); more, as in `hopper`'s twelve, get tab20's, all different; a repeated
+    label keeps its first colour."""
+    from htspg.plots import label_colours
+
+    few = label_colours(["a", "b", "a", "c"])
+    assert few == {"a": "C0", "b": "C1", "c": "C2"}
+    many = label_colours([f"config {i}" for i in range(12)])
+    assert len(many) == 12 and len(set(many.values())) == 12

@@ -37,6 +37,17 @@ class Panel:
     success_label: str = "success rate"
 
 
+def label_colours(labels: Sequence[str]) -> dict[str, Any]:
+    """One colour per distinct label, in order: matplotlib's default cycle ("C0"–"C9") for
+    up to ten, or else the 20 colours of "tab20", so that no two configurations of a larger
+    figure (``hopper`` has twelve) share one."""
+    distinct = list(dict.fromkeys(labels))
+    if len(distinct) <= 10:
+        return {label: f"C{i}" for i, label in enumerate(distinct)}
+    palette = plt.get_cmap("tab20").colors
+    return {label: palette[i % len(palette)] for i, label in enumerate(distinct)}
+
+
 def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "mean") -> None:
     """One column per panel: success rate (top) and return (bottom) against environment steps.
 
@@ -48,9 +59,7 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     n = len(panels)
     width = 4.6 * n
     fig, axes = plt.subplots(2, n, figsize=(width, 7.0), squeeze=False, layout="constrained")
-    colours: dict[str, str] = {}
-    for curves in (c for panel in panels for c in panel.curves):
-        colours.setdefault(curves.label, f"C{len(colours) % 10}")
+    colours = label_colours([c.label for panel in panels for c in panel.curves])
     dashed = False
     for col, panel in enumerate(panels):
         for curves in panel.curves:
@@ -90,7 +99,7 @@ def _plot_modes(
     values: Array,
     det: Array | None,
     statistic: str,
-    colour: str,
+    colour: Any,
 ) -> None:
     """One configuration's curve and band in ``ax``; its deterministic curve dashed, if any."""
     point, lo, hi = bootstrap_ci(values, statistic)
@@ -138,12 +147,13 @@ def plot_metric_curves(
         rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False, layout="constrained"
     )
     dashed = False
+    colours = label_colours(list(curves))
     for k, (metric, ylabel) in enumerate(metrics.items()):
         ax = axes[k // cols, k % cols]
         for label, (steps, values) in curves.items():
             point, lo, hi = bootstrap_ci(values[metric])
             n_seeds = len(values[metric])
-            (line,) = ax.plot(steps, point, label=f"{label} (n={n_seeds})")
+            (line,) = ax.plot(steps, point, label=f"{label} (n={n_seeds})", color=colours[label])
             ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
             det = values.get(deterministic_column(metric))
             if det is not None:
