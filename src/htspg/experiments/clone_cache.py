@@ -2,8 +2,8 @@
 
 A warm start's fit is a deterministic function of θ0, the policy, the demonstrations and the
 fit's settings, and it draws from no random stream (:mod:`htspg.imitation`). Runs that differ
-only in what happens after the warm start — on ``hopper``, a family's Algorithm 1, + baseline
-and + adam rows on one seed; in its step-size tuning, the candidates at one scale — would each
+only in what happens after the warm start — on ``hopper``, a family's Algorithm 1 and its
+labelled variants on one seed; in its step-size tuning, the candidates at one scale — would each
 repeat the same 10–40 s of Adam (docs/design.md §7). The first run that needs a fit stores it
 in ``OUT/<env>/.bc-fits/<key>.npz`` and the others load it, so every number is the one a fresh
 fit gives. Two processes that need the same fit at once both fit it and write the same file
