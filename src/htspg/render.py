@@ -121,8 +121,8 @@ PALETTE_SAMPLES = 8
 def gif_bytes(frames: list[Frame], fps: int = 25) -> bytes:
     """The frames as a looping GIF at ``fps``: one palette of :data:`GIF_COLORS` colours,
     fitted to a few frames spread over the episode, without dithering (a dithered floor
-    changes in every frame, which is what makes a GIF large) — about a third of the size
-    of per-frame palettes."""
+    changes in every frame, which is what makes a GIF large): hopper-heavy-tailed's 12 GIFs
+    take 3.3 MB so, 8.3 MB with a palette per frame."""
     from PIL import Image
 
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)).convert("RGB") for f in frames]
