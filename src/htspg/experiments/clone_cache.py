@@ -83,15 +83,7 @@ def cached_fit(folder: Path, key: str, fit: Callable[[], CloneFit]) -> CloneFit:
 
 
 def _save(path: Path, key: str, result: CloneFit) -> None:
-    held = None if result.holdout is None else vars(result.holdout)
-    meta = {
-        "key": key,
-        "steps_run": result.steps_run,
-        "best_step": result.best_step,
-        "train": vars(result.train),
-        "holdout": held,
-    }
-    save_checkpoint(path, {"theta": result.theta}, meta)
+    save_checkpoint(path, {"theta": result.theta}, result.record(key=key))
 
 
 def _load(path: Path, key: str) -> CloneFit:
