@@ -19,6 +19,10 @@ from htspg.policies import (
     make_location,
 )
 
+#: numpy and torch sum the same products in different orders (BLAS kernels differ between
+#: CPUs), so outputs near zero differ in the last bits: a relative bound alone fails there
+MLP_CLOSE = {"rtol": 1e-12, "atol": 1e-14}
+
 
 def _theta(location: Location, seeds: int, rng: np.random.Generator) -> np.ndarray:
     return np.stack(
@@ -47,8 +51,8 @@ def test_linear_numpy_and_torch_agree_with_formula(obs_dim: int, act_dim: int) -
     seed = rng.integers(0, 3, 20)
     w = theta.reshape(3, act_dim, obs_dim + 1)
     expected = np.einsum("nad,nd->na", w[seed, :, :-1], obs) + w[seed, :, -1]
-    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, rtol=1e-12)
-    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, rtol=1e-12)
+    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, **MLP_CLOSE)
+    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, **MLP_CLOSE)
 
 
 def test_linear_initial_params_are_zero() -> None:
@@ -65,9 +69,8 @@ def test_mlp_numpy_and_torch_agree() -> None:
     theta = _theta(location, 3, rng)
     obs = rng.normal(size=(25, 3))
     seed = rng.integers(0, 3, 25)
-    np.testing.assert_allclose(
-        location.numpy_location(theta)(obs, seed), _torch_mu(location, theta, obs, seed), rtol=1e-12
-    )
+    got = location.numpy_location(theta)(obs, seed)
+    np.testing.assert_allclose(got, _torch_mu(location, theta, obs, seed), **MLP_CLOSE)
 
 
 def test_mlp_rows_use_their_own_seed_parameters() -> None:
@@ -81,7 +84,7 @@ def test_mlp_rows_use_their_own_seed_parameters() -> None:
     for s in (0, 1):
         rows = seed == s
         alone = _torch_mu(location, theta[s : s + 1], obs[rows], np.zeros(rows.sum(), np.int64))
-        np.testing.assert_allclose(mixed[rows], alone, rtol=1e-12)
+        np.testing.assert_allclose(mixed[rows], alone, **MLP_CLOSE)
         # Reference: the network written out by hand.
         flat, x, offset = theta[s], obs[rows], 0
         for k, (i, o) in enumerate(location.layers):
@@ -247,8 +250,8 @@ def test_normalized_location_is_the_inner_one_on_standardized_clipped_rows() -> 
     assert np.abs(standard).max() > NORMALIZED_CLIP
     inner_theta = theta[:, : location.inner.num_params]
     expected = location.inner.numpy_location(inner_theta)(np.clip(standard, -10, 10), seed)
-    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, rtol=1e-12)
-    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, rtol=1e-12)
+    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, **MLP_CLOSE)
+    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, **MLP_CLOSE)
 
 
 def test_the_statistics_are_not_learned() -> None:
