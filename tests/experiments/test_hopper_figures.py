@@ -16,7 +16,7 @@ from htspg.errors import HtspgError
 from htspg.experiments import catalog, hopper_report
 from htspg.experiments.executors import Executor, JobResult
 from htspg.experiments.figures import Entry, Figure, run_figure
-from htspg.experiments.store import write_json
+from htspg.experiments.store import read_progress, write_json
 from htspg.experiments.tuning import tune, tuning_budget, tuning_jobs
 
 TINY = {
@@ -235,6 +235,18 @@ def test_hopper_figure_writes_its_panels_finals_and_comparisons(tmp_path: Path) 
     assert "| HT-SPG (Gaussian) + adam (variant) | stochastic | 2 |" in md
     bc = json.loads((tmp_path / "runs/hopper/htspg-cauchy-alg1/seed_0/bc.json").read_text())
     assert bc["holdout"]["steps"] > 0 and bc["patience"] == 200
+    # iteration 0 of every configuration: the warm start's own evaluation, both modes
+    start = results["hopper"]["start"]
+    assert set(start) == set(final)
+    assert "## Iteration 0: each policy before its first update" in md
+    firsts = [
+        read_progress(tmp_path / f"runs/hopper/htspg-cauchy-alg1/seed_{s}/progress.csv")[0]
+        for s in (0, 1)
+    ]
+    survived = start["HT-SPG (Cauchy), Algorithm 1"]["deterministic"]["episode_length"]
+    assert firsts[0]["iteration"] == 0
+    expected = np.mean([r["eval_det_episode_length"] for r in firsts])
+    assert survived["mean"] == pytest.approx(expected)
 
 
 @pytest.mark.skipif(

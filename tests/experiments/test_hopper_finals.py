@@ -8,7 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from htspg.experiments.hopper_finals import FINAL_MEASURES, configuration_finals, finals_table
+from htspg.experiments.hopper_finals import (
+    FINAL_MEASURES,
+    configuration_finals,
+    configuration_start,
+    finals_table,
+    start_table,
+)
 from htspg.experiments.store import write_json, write_progress
 from htspg.stats import proportion_ci
 
@@ -92,3 +98,44 @@ def test_unfinished_seeds_are_left_out(tmp_path: Path) -> None:
     assert numbers["seeds"] == 1
     assert numbers["ever_earned"]["of"] == 1 and numbers["ever_earned"]["seeds"] == 0
     assert "never" in finals_table({"TRPO (Gaussian)": config})[0]
+
+
+def _started(folder: Path, first: dict[str, float | None]) -> None:
+    """A finished seed whose first progress row (iteration 0) holds ``first``."""
+    folder.mkdir(parents=True)
+    columns = ["iteration", "env_steps", *first]
+    rows = [{"iteration": 0, "env_steps": 0, **first}, {"iteration": 1, "env_steps": 50}]
+    write_progress(folder / "progress.csv", rows, columns)
+    write_json(folder / "summary.json", {"seed": 0, "env_steps": 50, "iterations": 1})
+
+
+def test_iteration_0_is_each_seeds_first_evaluation_in_both_modes(tmp_path: Path) -> None:
+    """The start table reads the first progress row of every finished seed: each measure of
+    each mode is the mean over seeds of that row's eval_ (stochastic) and eval_det_ columns;
+    a seed still running is left out."""
+    config = tmp_path / "htspg-cauchy-alg1"
+    for seed, value in enumerate((1.0, 3.0)):
+        first = {f"eval_{key}": value for key, _, _ in FINAL_MEASURES}
+        first |= {f"eval_det_{key}": 10 * value for key, _, _ in FINAL_MEASURES}
+        _started(config / f"seed_{seed}", first)
+    (config / "seed_2").mkdir()
+    numbers = configuration_start(config)
+    assert numbers["seeds"] == 2
+    for key, _, _ in FINAL_MEASURES:
+        assert numbers["stochastic"][key]["mean"] == pytest.approx(2.0)
+        assert numbers["deterministic"][key]["mean"] == pytest.approx(20.0)
+    table, by_label = start_table({"HT-SPG (Cauchy), Algorithm 1": config})
+    assert "| HT-SPG (Cauchy), Algorithm 1 | stochastic | 2 | 2.00 [" in table
+    assert "| HT-SPG (Cauchy), Algorithm 1 | deterministic | 2 | 20.00 [" in table
+    assert by_label["HT-SPG (Cauchy), Algorithm 1"] == numbers
+
+
+def test_iteration_0_without_a_deterministic_evaluation_has_one_row(tmp_path: Path) -> None:
+    """A run folder from before the deterministic columns: the stochastic row only."""
+    config = tmp_path / "htspg-gaussian"
+    first: dict[str, float | None] = {f"eval_{key}": 1.0 for key, _, _ in FINAL_MEASURES}
+    first |= {f"eval_det_{key}": None for key, _, _ in FINAL_MEASURES}
+    _started(config / "seed_0", first)
+    table, numbers = start_table({"HT-SPG (Gaussian)": config})
+    assert set(numbers["HT-SPG (Gaussian)"]) == {"seeds", "stochastic"}
+    assert "| stochastic |" in table and "| deterministic |" not in table

@@ -1,5 +1,6 @@
-"""The final-policy table of a Sparse Hopper figure: every Hopper measure in both evaluation
-modes, and the seeds that ever earned a sparse reward.
+"""The policy tables of a Sparse Hopper figure: every Hopper measure in both evaluation modes
+for the final policies, with the seeds that ever earned a sparse reward, and for the policies
+at iteration 0 (before any update: the behaviour-cloning warm start where there is one).
 
 The final policy of each seed is evaluated on ``final_eval_episodes`` fresh episodes, once
 sampling its actions (stochastic) and once acting on its location (deterministic); a
@@ -11,6 +12,10 @@ the seeds has a Wilson interval, and the environment steps of a seed's first suc
 given. So the count includes every seed the comparison table counts as ever succeeding (its
 evaluations, :func:`htspg.experiments.comparisons.ever_succeeded`) and the seeds that earned
 only in a training batch.
+
+Iteration 0 is each seed's first evaluation (``progress.csv``'s first row: ``eval_episodes``
+fresh episodes per mode, the same measures), so a final row can be read against where its
+configuration started.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ FINAL_MEASURES = (
     ("forward_distance_rate", "forward distance", 2),
 )
 MODES = (("final_", "stochastic"), ("final_det_", "deterministic"))
+#: the same measures in a progress.csv evaluation row, by mode
+EVAL_MODES = (("eval_", "stochastic"), ("eval_det_", "deterministic"))
 #: the progress.csv columns that record whether an episode earned a sparse reward
 EARNED_COLUMNS = ("success_rate", "eval_success_rate", "eval_det_success_rate")
 #: the summary.json keys that record it for the final evaluations
@@ -54,16 +61,9 @@ def first_earned(seed_dir: Path, summary: dict[str, Any]) -> float | None:
 def configuration_finals(config_dir: Path) -> dict[str, Any]:
     """One configuration's finished seeds: each measure in each mode (mean, 95% CI), and the
     seeds that ever earned a sparse reward (Wilson 95%) with the steps of their first."""
-    done = [d for d in seed_folders(config_dir) if (d / "summary.json").exists()]
+    done = _finished(config_dir)
     summaries = [read_summary(d / "summary.json") for d in done]
-    out: dict[str, Any] = {"seeds": len(summaries)}
-    for prefix, mode in MODES:
-        keys = [f"{prefix}{key}" for key, _, _ in FINAL_MEASURES]
-        if summaries and all(k in s for s in summaries for k in keys):
-            out[mode] = {
-                key: mean_interval([s[f"{prefix}{key}"] for s in summaries])
-                for key, _, _ in FINAL_MEASURES
-            }
+    out: dict[str, Any] = {"seeds": len(summaries), **_by_mode(summaries, MODES)}
     firsts = [first_earned(d, s) for d, s in zip(done, summaries, strict=True)]
     earned = sum(f is not None for f in firsts)
     out["ever_earned"] = {
@@ -72,6 +72,32 @@ def configuration_finals(config_dir: Path) -> dict[str, Any]:
         "ci95": list(proportion_ci(earned, len(firsts))) if firsts else None,
         "first_steps": firsts,
     }
+    return out
+
+
+def configuration_start(config_dir: Path) -> dict[str, Any]:
+    """One configuration's finished seeds at iteration 0 (their first evaluation row): each
+    measure in each mode (mean, 95% CI)."""
+    rows = [read_progress(d / "progress.csv")[0] for d in _finished(config_dir)]
+    return {"seeds": len(rows), **_by_mode(rows, EVAL_MODES)}
+
+
+def _finished(config_dir: Path) -> list[Path]:
+    return [d for d in seed_folders(config_dir) if (d / "summary.json").exists()]
+
+
+def _by_mode(
+    records: list[dict[str, Any]], modes: tuple[tuple[str, str], ...]
+) -> dict[str, dict[str, Any]]:
+    """Each mode whose every record holds every measure: measure → mean and 95% CI."""
+    out = {}
+    for prefix, mode in modes:
+        keys = [f"{prefix}{key}" for key, _, _ in FINAL_MEASURES]
+        if records and all(r.get(k) is not None for r in records for k in keys):
+            out[mode] = {
+                key: mean_interval([r[f"{prefix}{key}"] for r in records])
+                for key, _, _ in FINAL_MEASURES
+            }
     return out
 
 
@@ -98,15 +124,41 @@ def finals_table(folders: dict[str, Path]) -> tuple[str, dict[str, Any]]:
             f" {ever['seeds']}/{ever['of']} [{ci[0]:.2f}, {ci[1]:.2f}] "
             f"| {f'{np.median(firsts):.3g}' if firsts else 'never'} |"
         )
-        for _, mode in MODES:
-            if mode not in n:
-                continue
-            cells = "".join(
-                f" {_cell(n[mode][key], digits)} |" for key, _, digits in FINAL_MEASURES
-            )
-            lines.append(f"| {label} | {mode} | {n['seeds']} |{cells}{earned}")
-            earned = " | |"  # the seed counts once per configuration
+        lines += _mode_rows(label, n, [earned, " | |"])  # a seed counts once per configuration
     return "\n".join(lines) + "\n", numbers
 
 
-__all__ = ["FINAL_MEASURES", "configuration_finals", "finals_table", "first_earned"]
+def start_table(folders: dict[str, Path]) -> tuple[str, dict[str, Any]]:
+    """The markdown table of every configuration's policies at iteration 0 (one row per
+    configuration and mode) and its numbers, by label."""
+    numbers = {label: configuration_start(folder) for label, folder in folders.items()}
+    heads = "".join(f" {h} [95% CI] |" for _, h, _ in FINAL_MEASURES)
+    lines = [
+        "| configuration | mode | seeds |" + heads,
+        "|---|---|---|" + "---|" * len(FINAL_MEASURES),
+    ]
+    for label, n in numbers.items():
+        lines += _mode_rows(label, n, ["", ""])
+    return "\n".join(lines) + "\n", numbers
+
+
+def _mode_rows(label: str, n: dict[str, Any], tails: list[str]) -> list[str]:
+    """A configuration's row per recorded mode; the k-th row written ends with ``tails[k]``."""
+    lines = []
+    for _, mode in MODES:
+        if mode in n:
+            cells = "".join(
+                f" {_cell(n[mode][key], digits)} |" for key, _, digits in FINAL_MEASURES
+            )
+            lines.append(f"| {label} | {mode} | {n['seeds']} |{cells}{tails[len(lines)]}")
+    return lines
+
+
+__all__ = [
+    "FINAL_MEASURES",
+    "configuration_finals",
+    "configuration_start",
+    "finals_table",
+    "first_earned",
+    "start_table",
+]

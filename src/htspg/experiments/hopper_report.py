@@ -1,5 +1,6 @@
 """What a Sparse Hopper figure adds to the 1-D summary: the four Hopper panels (both
-evaluation modes), the final policies' table of :mod:`~htspg.experiments.hopper_finals` and,
+evaluation modes), the tables of the final policies and of the policies at iteration 0 of
+:mod:`~htspg.experiments.hopper_finals` and,
 for ``hopper-snapshots``, the steps survived per episode by each final policy and a frame
 strip.
 
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from htspg.experiments.curves import last_eval_steps, load_metric, seed_folders
-from htspg.experiments.hopper_finals import finals_table
+from htspg.experiments.hopper_finals import finals_table, start_table
 from htspg.experiments.runfolder import load_run
 from htspg.experiments.store import atomic_write_text, read_progress, read_summary
 from htspg.plots import deterministic_column, plot_metric_curves
@@ -32,6 +33,12 @@ FINALS_NOTE = (
     "reward when a recorded training batch or any evaluation (the final one included) had an "
     "episode 2.0 past the start — so this count can exceed the table above's seeds ever "
     "succeeding, which counts evaluations only.\n"
+)
+START_HEADING = "\n## Iteration 0: each policy before its first update, both evaluation modes\n\n"
+START_NOTE = (
+    "\nEach seed's first evaluation (its eval_episodes fresh episodes per mode): the "
+    "behaviour-cloned warm start where the configuration has one, the initial policy "
+    "otherwise.\n"
 )
 
 
@@ -64,30 +71,41 @@ def hopper_outputs(
     report: dict[str, Any] = {"metrics_png": str(png), "at_common_end": final, "end_steps": end}
     table, report["finals"] = finals_table(folders)
     _append(out / f"{name}.md", FINALS_HEADING + table + FINALS_NOTE)
+    table, report["start"] = start_table(folders)
+    _append(out / f"{name}.md", START_HEADING + table + START_NOTE)
     if name == "hopper-heavy-tailed":
         report["frames"] = extremes_strip(out, name, folders)
     if name == "hopper-snapshots":
-        report["survival"] = {
+        report.update(snapshot_outputs(out, name, folders))
+    return report
+
+
+def snapshot_outputs(out: Path, name: str, folders: dict[str, Path]) -> dict[str, Any]:
+    """``hopper-snapshots``' own outputs: the steps survived per episode by each final policy
+    (a table added to ``<name>.md``) and the frame strip ``<name>-frames.png``."""
+    from htspg.render import strip_in_subprocess
+
+    report: dict[str, Any] = {
+        "survival": {
             label: survival(folder, SNAPSHOT_EPISODES) for label, folder in folders.items()
         }
-        from htspg.render import strip_in_subprocess
-
-        runs = {label: sorted(folder.glob("seed_*"))[0] for label, folder in folders.items()}
-        strip_png = out / f"{name}-frames.png"
-        report["strip_png"] = str(strip_png)
-        report["strip_steps_survived"] = strip_in_subprocess(strip_png, runs)
-        lines = [
-            f"| {label} | {s['iteration']} | {s['mean']:.1f} [{s['ci95'][0]:.1f}, "
-            f"{s['ci95'][1]:.1f}] | {s['seeds']} × {s['episodes_per_seed']} |"
-            for label, s in report["survival"].items()
-        ]
-        table = (
-            "\n## Steps survived per episode by the final policies\n\n"
-            "| policy | iteration | steps survived, mean [95% CI] | seeds × episodes |\n"
-            "|---|---|---|---|\n" + "\n".join(lines) + "\n\n"
-            f"Frames: {report['strip_png']}\n"
-        )
-        _append(out / f"{name}.md", table)
+    }
+    runs = {label: sorted(folder.glob("seed_*"))[0] for label, folder in folders.items()}
+    strip_png = out / f"{name}-frames.png"
+    report["strip_png"] = str(strip_png)
+    report["strip_steps_survived"] = strip_in_subprocess(strip_png, runs)
+    lines = [
+        f"| {label} | {s['iteration']} | {s['mean']:.1f} [{s['ci95'][0]:.1f}, "
+        f"{s['ci95'][1]:.1f}] | {s['seeds']} × {s['episodes_per_seed']} |"
+        for label, s in report["survival"].items()
+    ]
+    table = (
+        "\n## Steps survived per episode by the final policies\n\n"
+        "| policy | iteration | steps survived, mean [95% CI] | seeds × episodes |\n"
+        "|---|---|---|---|\n" + "\n".join(lines) + "\n\n"
+        f"Frames: {report['strip_png']}\n"
+    )
+    _append(out / f"{name}.md", table)
     return report
 
 
