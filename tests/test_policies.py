@@ -51,8 +51,8 @@ def test_linear_numpy_and_torch_agree_with_formula(obs_dim: int, act_dim: int) -
     seed = rng.integers(0, 3, 20)
     w = theta.reshape(3, act_dim, obs_dim + 1)
     expected = np.einsum("nad,nd->na", w[seed, :, :-1], obs) + w[seed, :, -1]
-    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, **MLP_CLOSE)
-    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, **MLP_CLOSE)
+    np.testing.assert_allclose(location.numpy_location(theta)(obs, seed), expected, rtol=1e-12)
+    np.testing.assert_allclose(_torch_mu(location, theta, obs, seed), expected, rtol=1e-12)
 
 
 def test_linear_initial_params_are_zero() -> None:
