@@ -215,7 +215,8 @@ def _add_tune(sub: Any) -> None:
         help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
         description="Run every entry's candidate settings on tuning seeds 100-104 (the same "
         "number and budget for every tuned entry: six at a quarter of the figure's budget for "
-        "the 1-D figures; hopper: the scale, then the step size, 200 iterations each) and "
+        "the 1-D figures; hopper: the scale, then the step size, then + constant guidance's "
+        "weight, 200 iterations each) and "
         "store the winners in src/htspg/experiments/tuned/<figure>.json.",
     )
     tn.add_argument(
@@ -228,6 +229,14 @@ def _add_tune(sub: Any) -> None:
         default=None,
         help="tuning seeds a job trains together (default: all five of a candidate; 1 "
         "balances two workers better when the candidates are few and long)",
+    )
+    tn.add_argument(
+        "--entry",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="tune only this entry (repeatable; e.g. hopper/htspg-cauchy-constant-guidance), "
+        "keeping the other entries' stored values",
     )
     _add_executor_arguments(tn)
 
@@ -533,6 +542,7 @@ def _tune(args: argparse.Namespace) -> int:
         executor=executor,
         command=command,
         seeds_per_job=args.seeds_per_job,
+        only=tuple(dict.fromkeys(args.entry)),
     )
     for key, entry in record["entries"].items():
         print(f"{key}: {entry['chosen']}", file=sys.stderr)

@@ -76,17 +76,20 @@ def test_a_figure_that_takes_anothers_tuning_is_not_tuned_itself(tmp_path: Path)
 
 def test_tune_command_passes_its_seeds_per_job(monkeypatch: pytest.MonkeyPatch) -> None:
     """`htspg tune hopper --seeds-per-job 1` (one tuning seed a job, for two workers) reaches
-    the tuning; without the flag a job trains all five seeds of a candidate."""
+    the tuning; without the flag a job trains all five seeds of a candidate; `--entry`, given
+    twice, names its entry once."""
     from htspg import cli
     from htspg.experiments import tuning
 
-    calls: list[int | None] = []
+    calls: list[tuple[object, object]] = []
 
     def fake_tune(name: str, out: Path, **kwargs: object) -> dict[str, object]:
-        calls.append(kwargs["seeds_per_job"])  # type: ignore[arg-type]
+        calls.append((kwargs["seeds_per_job"], kwargs["only"]))
         return {"entries": {}}
 
     monkeypatch.setattr(tuning, "tune", fake_tune)
     assert cli.main(["tune", "hopper", "--out", "unused", "--seeds-per-job", "1"]) == 0
     assert cli.main(["tune", "hopper", "--out", "unused"]) == 0
-    assert calls == [1, None]
+    key = "hopper/htspg-cauchy-constant-guidance"
+    assert cli.main(["tune", "hopper", "--out", "unused", "--entry", key, "--entry", key]) == 0
+    assert calls == [(1, ()), (None, ()), (None, (key,))]

@@ -115,10 +115,19 @@ def test_snapshots_are_hoppers_algorithm_1_at_iteration_400_with_its_tuned_value
 def test_hopper_tuning_searches_each_familys_scale_then_step_size() -> None:
     """Stage 0: σ ∈ {0.1, 0.05, 0.02} and a learned log σ, each at the same η/σ²; stage 1:
     five η/σ² at the winner's σ, the middle one the winner itself; then nothing. The same
-    candidates for both families' Algorithm 1, and only those two entries are tuned."""
+    candidates for both families' Algorithm 1; after them, the same four guidance weights
+    for both families' + constant guidance; no other entry is tuned."""
     fig = catalog.figure("hopper", tuned=False)
-    tuned = catalog.tuned_entries(fig)
-    assert [catalog.entry_key(e) for e in tuned] == list(catalog.HOPPER_FAMILY_PAIR)
+    keys = [catalog.entry_key(e) for e in catalog.tuned_entries(fig)]
+    after = list(catalog.TUNED_AFTER["hopper"])
+    assert after == [f"hopper/htspg-{f}-constant-guidance" for f in catalog.HOPPER_FAMILIES]
+    assert catalog.tuning_rounds("hopper", keys) == [list(catalog.HOPPER_FAMILY_PAIR), after]
+    entries = _by_key(fig)
+    for key in after:
+        weights = catalog.tuning_candidates(entries[key], "hopper")
+        assert weights == [{"guidance": w} for w in (0.1, 0.3, 1.0, 3.0)]
+        assert catalog.tuning_candidates(entries[key], "hopper", 1, weights[0]) == []
+    tuned = [entries[key] for key in catalog.HOPPER_FAMILY_PAIR]
     firsts = [catalog.tuning_candidates(e, "hopper") for e in tuned]
     assert firsts[0] == firsts[1] and len(firsts[0]) == 4
     assert {(c["sigma"], c["learn_sigma"]) for c in firsts[0]} == {
@@ -146,9 +155,20 @@ def test_hopper_tuning_searches_each_familys_scale_then_step_size() -> None:
 
 def test_hopper_tuning_jobs_run_200_iterations_on_the_tuning_seeds() -> None:
     """Stage 0 of `htspg tune hopper`: the four scales of each family's Algorithm 1, 200
-    iterations per seed on seeds 100-104 (no step budget), 4 evaluations and the final."""
+    iterations per seed on seeds 100-104 (no step budget), 4 evaluations and the final; +
+    constant guidance waits for its Algorithm 1's winner, then runs at its σ and η."""
     jobs = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS)
     assert len(jobs) == 2 * 4  # two families × four scales, a candidate's seeds in one job
+    won = {"sigma": 0.02, "learn_sigma": False, "lr": 1.2e-08}
+    earlier = {key: {"chosen": won} for key in catalog.HOPPER_FAMILY_PAIR}
+    keys = list(catalog.TUNED_AFTER["hopper"])
+    guided = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS, 0, earlier, keys=keys)
+    assert len(guided) == 2 * 4
+    for _, _, candidate, job in guided:
+        c = job.config
+        assert (c.sigma, c.learn_sigma, c.algo_params["lr"]) == tuple(won.values())
+        assert c.algo_params["guidance"] == candidate["guidance"]
+        assert c.algo_params["guidance_schedule"] == "constant" and c.iterations == 200
     for _, _, candidate, job in jobs:
         c = job.config
         assert (c.iterations, c.max_env_steps, c.eval_every, c.eval_every_steps) == (200, 0, 50, 0)
@@ -162,12 +182,13 @@ def test_hopper_tuning_jobs_run_200_iterations_on_the_tuning_seeds() -> None:
 
 
 class _Scored(Executor):
-    """Pretends to train: each seed's final return peaks at σ = 0.05 and η/σ² = 10⁻⁵."""
+    """Pretends to train: each seed's final return peaks at σ = 0.05, η/σ² = 10⁻⁵ and a
+    guidance weight of 1."""
 
     name = "scored"
 
     def __init__(self) -> None:
-        self.ran: list[tuple[str, float, bool, float]] = []
+        self.ran: list[tuple[object, ...]] = []
 
     def _execute(self, todo, report, progress):  # noqa: ANN001, ANN202
         out = {}
@@ -176,7 +197,9 @@ class _Scored(Executor):
             rho = c.algo_params["lr"] / c.sigma**2
             ret = 100 - 50 * abs(math.log10(c.sigma / 0.05)) - 20 * abs(math.log10(rho / 1e-5))
             ret -= 5 * c.learn_sigma + (5 if c.policy == "gaussian" else 0)
-            self.ran.append((c.policy, c.sigma, c.learn_sigma, c.algo_params["lr"]))
+            ret -= 10 * abs(math.log10(c.algo_params["guidance"]))  # best at w = 1
+            guidance = c.algo_params["guidance_schedule"], c.algo_params["guidance"]
+            self.ran.append((c.policy, c.sigma, c.learn_sigma, c.algo_params["lr"], *guidance))
             seeds = [{"final_success_rate": 1.0, "final_mean_return": ret + s % 2} for s in c.seeds]
             out[i] = JobResult(job, "done", {"seeds": seeds})
         return out
@@ -186,29 +209,38 @@ def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """`htspg tune hopper`, its runs faked: 4 + 4 runs per family (the stage-0 winner is not
-    run again), each family's winner stored with every candidate's stage and scores; the
-    variants and the run without demonstrations take their Algorithm 1's values as
-    NOT_TUNED says (+ adam only σ), LOGO none, and the snapshots the same as `hopper`."""
+    run again), then four guidance weights for each + constant guidance at its family's
+    winner; each winner stored with every candidate's stage and scores; the other variants
+    and the run without demonstrations take their Algorithm 1's values as NOT_TUNED says (+
+    adam only σ), LOGO none, and the snapshots the same as `hopper`."""
     executor = _Scored()
     record = tune(
         "hopper", tmp_path, executor=executor, write_to=tmp_path / "hopper.json", progress=False
     )
-    assert len(executor.ran) == len(set(executor.ran)) == 2 * (4 + 4)
+    assert len(executor.ran) == len(set(executor.ran)) == 2 * (4 + 4 + 4)
     assert json.loads((tmp_path / "hopper.json").read_text()) == record
     assert record["budget"] == "200 iterations per seed"
     assert record["score"].startswith("mean final return")
-    assert set(record["entries"]) == set(catalog.HOPPER_FAMILY_PAIR)
+    after = list(catalog.TUNED_AFTER["hopper"])
+    assert sorted(record["entries"]) == sorted([*catalog.HOPPER_FAMILY_PAIR, *after])
     best = {"sigma": 0.05, "learn_sigma": False, "lr": 2.5e-08}
-    for tuned in record["entries"].values():
+    for key in catalog.HOPPER_FAMILY_PAIR:
+        tuned = record["entries"][key]
         assert tuned["chosen"] == best
         assert [c["stage"] for c in tuned["candidates"]] == [0] * 4 + [1] * 4
         assert all(np.isfinite(c["mean_final_mean_return"]) for c in tuned["candidates"])
+    for key in after:
+        assert record["entries"][key]["chosen"] == {"guidance": 1.0}
+    guided = [r for r in executor.ran if r[4] == "constant"]
+    assert {r[1:4] for r in guided} == {tuple(best.values())} and len(guided) == 2 * 4
     monkeypatch.setattr(catalog, "load_tuned", lambda name: record if name == "hopper" else {})
     entries = _by_key(catalog.figure("hopper"))
     for family in ("cauchy", "gaussian"):
         for tag in ("alg1", "baseline", "gamma", "constant-guidance"):
             overrides = entries[f"hopper/htspg-{family}-{tag}"].overrides
             assert {k: overrides[k] for k in best} == best
+        assert entries[f"hopper/htspg-{family}-constant-guidance"].overrides["guidance"] == 1.0
+        assert entries[f"hopper/htspg-{family}-alg1"].overrides["guidance"] == 0.1
         adam = entries[f"hopper/htspg-{family}-adam"].overrides
         assert (adam["sigma"], adam["optimizer"]) == (0.05, "adam")
         assert adam["lr"] == catalog.HOPPER_ADAM_LR  # its own units: not Algorithm 1's η
@@ -218,6 +250,36 @@ def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
         assert {k: e.overrides[k] for k in best} == best
     with pytest.raises(HtspgError, match="htspg tune hopper"):
         tune("hopper-snapshots", tmp_path / "snaps", executor=executor)
+
+
+def test_tune_only_some_entries_keeps_the_others_stored(tmp_path: Path) -> None:
+    """`htspg tune hopper --entry KEY`: only the named entries run (a TUNED_AFTER one at its
+    source's stored winner); the other records stay as stored and the retuned ones carry
+    their own command and date; an unknown key or a missing source is one clear error."""
+    stored = tmp_path / "hopper.json"
+    won = {"sigma": 0.02, "learn_sigma": False, "lr": 1.2e-08}
+    alg1 = {key: {"chosen": won, "candidates": []} for key in catalog.HOPPER_FAMILY_PAIR}
+    write_json(stored, {"command": "htspg tune hopper", "date": "2026-12-15", "entries": alg1})
+    executor = _Scored()
+    only = tuple(catalog.TUNED_AFTER["hopper"])
+    record = tune(
+        "hopper", tmp_path, executor=executor, write_to=stored, progress=False, only=only,
+        command="htspg tune hopper --entry ...",
+    )
+    assert len(executor.ran) == 2 * 4 and {r[1:4] for r in executor.ran} == {tuple(won.values())}
+    assert (record["command"], record["date"]) == ("htspg tune hopper", "2026-12-15")
+    assert sorted(record["entries"]) == sorted([*catalog.HOPPER_FAMILY_PAIR, *only])
+    for key in catalog.HOPPER_FAMILY_PAIR:
+        assert record["entries"][key] == alg1[key]
+    for key in only:
+        assert record["entries"][key]["chosen"] == {"guidance": 1.0}
+        assert record["entries"][key]["command"] == "htspg tune hopper --entry ..."
+    assert json.loads(stored.read_text()) == record
+    with pytest.raises(HtspgError, match="not a tuned entry of hopper.*htspg-cauchy-alg1"):
+        tune("hopper", tmp_path, executor=executor, write_to=stored, only=("hopper/nope",))
+    write_json(stored, {"entries": {}})
+    with pytest.raises(HtspgError, match="--entry hopper/htspg-cauchy-alg1 first"):
+        tune("hopper", tmp_path, executor=executor, write_to=stored, only=only[:1])
 
 
 def test_hopper_figure_writes_its_panels_finals_and_comparisons(tmp_path: Path) -> None:

@@ -341,7 +341,6 @@ NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
                 ("baseline", ("sigma", "learn_sigma", "lr")),
                 ("adam", ("sigma", "learn_sigma")),
                 ("gamma", ("sigma", "learn_sigma", "lr")),
-                ("constant-guidance", ("sigma", "learn_sigma", "lr")),
             )
         },
         _hopper_key("cauchy", "no-demos"): (
@@ -349,6 +348,24 @@ NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
             ("sigma", "learn_sigma", "lr"),
         ),
         "hopper/logo-gaussian": None,
+    }
+}
+#: the guidance weights ``htspg tune hopper`` tries for + constant guidance (issue 11: "the
+#: guidance weight as a tuned value that does not decay on noise alone"): at LOGO's w_0 = 0.1
+#: the term pays 0.1 × (−log D ≈ 0.69) ≈ 0.07 a step beside the sparse reward's 1, so the grid
+#: rises from w_0 by about √10 a step to a term of ≈ 2 a step, above the sparse reward
+HOPPER_GUIDANCE_WEIGHTS = (0.1, 0.3, 1.0, 3.0)
+#: entries tuned after another entry's search, on top of its chosen values, by figure: entry
+#: key → (the source entry, which of its values it runs with). ``hopper``: + constant
+#: guidance's weight, at its family's Algorithm 1 σ and η (the weight the only change), the
+#: same four candidates and 200 iterations for both families
+TUNED_AFTER: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
+    "hopper": {
+        _hopper_key(family, "constant-guidance"): (
+            _hopper_key(family, HOPPER_ALGORITHM_1),
+            ("sigma", "learn_sigma", "lr"),
+        )
+        for family in HOPPER_FAMILIES
     }
 }
 #: the Cauchy's Algorithm 1 against the Gaussian's (``hopper`` and ``hopper-snapshots``)
@@ -621,6 +638,8 @@ def tuning_candidates(
     size, and β or α where it has one; for TRPO and LOGO (no step size), three initial
     scales σ0. An HT-SPG entry of a :data:`SCALE_THEN_STEP` figure is searched in two
     stages, :func:`scale_then_step`, the second around ``winner``, the best so far."""
+    if entry_key(entry) in TUNED_AFTER.get(figure_name, {}):
+        return [] if stage else [{"guidance": w} for w in HOPPER_GUIDANCE_WEIGHTS]
     if figure_name in SCALE_THEN_STEP and entry.algo == "htspg":
         return scale_then_step(stage, winner)
     if stage:
@@ -651,17 +670,41 @@ def tuned_overrides(
     figure_name: str, key: str, chosen: dict[str, dict[str, Any]]
 ) -> dict[str, Any]:
     """The tuned values that entry ``key`` of a figure runs with, from ``chosen`` (the
-    ``entries`` of its stored tuning): its own, or for a :data:`NOT_TUNED` entry those it
-    takes from another entry (none when it keeps its own settings)."""
-    shared = NOT_TUNED.get(tuned_source(figure_name), {})
-    if key not in shared:
-        return dict(chosen.get(key, {}).get("chosen", {}))
-    taken = shared[key]
-    if taken is None:
-        return {}
-    source, names = taken
+    ``entries`` of its stored tuning): its own; for a :data:`NOT_TUNED` entry those it takes
+    from another entry (none when it keeps its own settings); for a :data:`TUNED_AFTER` one
+    its source's named values, then its own."""
+    source_name = tuned_source(figure_name)
+    shared = NOT_TUNED.get(source_name, {})
+    if key in shared:
+        taken = shared[key]
+        return {} if taken is None else _values_of(chosen, *taken)
+    own = dict(chosen.get(key, {}).get("chosen", {}))
+    return {**inherited_values(source_name, key, chosen), **own}
+
+
+def _values_of(
+    chosen: dict[str, dict[str, Any]], source: str, names: tuple[str, ...]
+) -> dict[str, Any]:
+    """The values ``names`` of entry ``source``'s winner in ``chosen`` (none while it has none)."""
     values = chosen.get(source, {}).get("chosen", {})
     return {k: v for k, v in values.items() if k in names}
+
+
+def inherited_values(
+    figure_name: str, key: str, chosen: dict[str, dict[str, Any]]
+) -> dict[str, Any]:
+    """The values a :data:`TUNED_AFTER` entry ``key`` takes from its source entry's record in
+    ``chosen`` (none for any other entry, or while its source has no winner)."""
+    after = TUNED_AFTER.get(figure_name, {})
+    return _values_of(chosen, *after[key]) if key in after else {}
+
+
+def tuning_rounds(figure_name: str, keys: list[str]) -> list[list[str]]:
+    """``keys`` (tuned entries of a figure) in the order their searches run: first those of
+    their own, then the :data:`TUNED_AFTER` ones, which build on the first round's winners."""
+    after = TUNED_AFTER.get(figure_name, {})
+    rounds = [[k for k in keys if k not in after], [k for k in keys if k in after]]
+    return [r for r in rounds if r]
 
 
 def figure(name: str, quick: bool = False, tuned: bool = True, tuning: bool = False) -> Figure:

@@ -19,6 +19,7 @@ produced it, is written to ``src/htspg/experiments/tuned/<figure>.json``, which
 from __future__ import annotations
 
 import datetime as dt
+import json
 from pathlib import Path
 from typing import Any
 
@@ -47,18 +48,26 @@ def tuning_jobs(
     stage: int = 0,
     earlier: dict[str, dict[str, Any]] | None = None,
     seeds_per_job: int | None = None,
+    keys: list[str] | None = None,
 ) -> Planned:
     """(entry key, candidate index, candidate, job) for every new candidate of every tuned
-    entry at ``stage``: after stage 0, around each entry's best so far (``earlier``: entry
-    key → its record, :func:`_choose`), leaving out candidates it has run. A candidate's index
-    counts on across the stages, so its tag (``cand<i>``) names one run folder. A job trains
-    ``seeds_per_job`` of the seeds together (None: all of them)."""
+    entry at ``stage`` (only those of ``keys``, when given): after stage 0, around each
+    entry's best so far (``earlier``: entry key → its record, :func:`_choose`), leaving out
+    candidates it has run; a :data:`catalog.TUNED_AFTER` entry at its source's winner in
+    ``earlier``. A candidate's index counts on across the stages, so its tag (``cand<i>``)
+    names one run folder. A job trains ``seeds_per_job`` of the seeds together (None: all)."""
     reduced = name not in catalog.FULL_BUDGET_TUNING
     fig = catalog.figure(name, quick=reduced, tuned=False, tuning=reduced)
     earlier = earlier or {}
     jobs = []
     for entry in catalog.tuned_entries(fig):
         key = catalog.entry_key(entry)
+        if keys is not None and key not in keys:
+            continue
+        source = catalog.TUNED_AFTER.get(name, {}).get(key)
+        if source and "chosen" not in earlier.get(source[0], {}):
+            continue  # it waits for its source's winner
+        inherited = catalog.inherited_values(name, key, earlier)
         before = [c["overrides"] for c in earlier.get(key, {}).get("candidates", [])]
         winner = earlier.get(key, {}).get("chosen")
         if stage and winner is None:
@@ -67,7 +76,7 @@ def tuning_jobs(
         fresh = [c for c in fresh if c not in before]
         for i, candidate in enumerate(fresh, start=len(before)):
             tag = "-".join(x for x in (entry.overrides.get("tag", ""), f"cand{i}") if x)
-            overrides = {**entry.overrides, **candidate, "tag": tag}
+            overrides = {**entry.overrides, **inherited, **candidate, "tag": tag}
             config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **overrides)
             for job in split_jobs(config, out / "runs", seeds_per_job):
                 jobs.append((key, i, candidate, job))
@@ -84,9 +93,11 @@ def tune(
     write_to: Path | None = None,
     progress: bool = True,
     seeds_per_job: int | None = None,
+    only: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Tune figure ``name``, stage after stage; write and return the chosen values with
-    every candidate's score."""
+    every candidate's score. ``only`` (entry keys) tunes those entries again and keeps the
+    other entries' stored records; each retuned record then carries its own command and date."""
     if set(seeds) & set(catalog.REPORT_SEEDS):
         raise HtspgError(
             f"tuning seeds {list(seeds)} overlap the reported seeds {list(catalog.REPORT_SEEDS)}"
@@ -94,19 +105,15 @@ def tune(
     if name in catalog.TUNED_FROM:
         source = catalog.TUNED_FROM[name]
         raise HtspgError(f"{name} runs the tuned values of {source}: run htspg tune {source}")
-    out = Path(out)
-    executor = executor or InProcessExecutor()
+    write_to = write_to or TUNED_DIR / f"{name}.json"
+    stored = _stored(write_to) if only else {}
+    keys = _tuned_keys(name, only)
+    entries = {k: v for k, v in stored.get("entries", {}).items() if k not in only}
     score = catalog.TUNING_SCORES.get(name, catalog.DEFAULT_TUNING_SCORE)
-    scores: dict[str, dict[int, dict[str, Any]]] = {}
-    entries: dict[str, dict[str, Any]] = {}
-    stage = 0
-    # by default one job per candidate, its tuning seeds stepped together: many jobs for
-    # every worker
-    while planned := tuning_jobs(name, out, seeds, stage, entries, seeds_per_job):
-        results = executor.run([job for *_, job in planned], progress=progress)
-        _collect(planned, results, scores, stage, score)
-        entries = {key: _choose(by_index, score) for key, by_index in scores.items()}
-        stage += 1
+    search = _Search(name, Path(out), seeds, executor or InProcessExecutor(), seeds_per_job)
+    for round_keys in catalog.tuning_rounds(name, list(only) or keys):
+        _check_sources(name, round_keys, entries)
+        entries.update(search.run(round_keys, entries, score, progress))
     words = [SCORE_WORDS.get(key, key) for key in score]
     record = {
         "figure": name,
@@ -115,10 +122,87 @@ def tune(
         "tuning_seeds": list(seeds),
         "budget": tuning_budget(name),
         "score": f"{words[0]} over the tuning seeds (ties: {words[1]})",
-        "entries": entries,
+        "entries": {k: entries[k] for k in (*keys, *entries) if k in entries},
     }
-    write_json(write_to or TUNED_DIR / f"{name}.json", record)
+    if only:
+        for key in only:
+            record["entries"][key].update(command=record["command"], date=record["date"])
+        record.update({k: stored[k] for k in ("command", "date") if k in stored})
+    write_json(write_to, record)
     return record
+
+
+def _stored(path: Path) -> dict[str, Any]:
+    """The tuning record stored at ``path`` (empty when there is none)."""
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
+    """The keys of figure ``name``'s tuned entries, in its order; ``only`` must name some."""
+    keys = [catalog.entry_key(e) for e in catalog.tuned_entries(catalog.figure(name, tuned=False))]
+    unknown = [k for k in only if k not in keys]
+    if unknown:
+        raise HtspgError(
+            f"--entry {unknown[0]} is not a tuned entry of {name}; its tuned entries are "
+            f"{', '.join(keys)}"
+        )
+    return keys
+
+
+def _check_sources(name: str, keys: list[str], entries: dict[str, dict[str, Any]]) -> None:
+    """Every :data:`catalog.TUNED_AFTER` entry of ``keys`` needs its source's winner."""
+    after = catalog.TUNED_AFTER.get(name, {})
+    for key in keys:
+        source = after.get(key, (None,))[0]
+        if source is not None and "chosen" not in entries.get(source, {}):
+            raise HtspgError(
+                f"{key} is tuned at the winner of {source}, which has none stored: run "
+                f"htspg tune {name} --entry {source} first"
+            )
+
+
+class _Search:
+    """One figure's staged search over the candidates of some of its entries."""
+
+    def __init__(
+        self,
+        name: str,
+        out: Path,
+        seeds: tuple[int, ...],
+        executor: Executor,
+        seeds_per_job: int | None,
+    ) -> None:
+        self.name, self.out, self.seeds = name, out, seeds
+        self.executor, self.seeds_per_job = executor, seeds_per_job
+
+    def run(
+        self,
+        keys: list[str],
+        earlier: dict[str, dict[str, Any]],
+        score: tuple[str, ...],
+        progress: bool,
+    ) -> dict[str, dict[str, Any]]:
+        """Search ``keys`` stage after stage (``earlier``: the records they may build on);
+        return each key's record."""
+        scores: dict[str, dict[int, dict[str, Any]]] = {}
+        records: dict[str, dict[str, Any]] = {}
+        stage = 0
+        # by default one job per candidate, its tuning seeds stepped together: many jobs for
+        # every worker
+        while planned := tuning_jobs(
+            self.name,
+            self.out,
+            self.seeds,
+            stage,
+            {**earlier, **records},
+            self.seeds_per_job,
+            keys,
+        ):
+            results = self.executor.run([job for *_, job in planned], progress=progress)
+            _collect(planned, results, scores, stage, score)
+            records = {key: _choose(by_index, score) for key, by_index in scores.items()}
+            stage += 1
+        return records
 
 
 def _collect(
