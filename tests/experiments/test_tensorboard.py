@@ -130,6 +130,28 @@ def test_a_resumed_run_writes_no_point_twice(
         assert _numbers(run) == _numbers(tmp_path / "plain" / run.relative_to(out))
 
 
+def test_a_resume_in_the_same_second_sorts_after_the_first_file(
+    tmp_path: Path, tensorboard: Any
+) -> None:
+    """Event files are read in name order and a name ends in a counter that is not padded:
+    with the counter at 9 (or 99), a resume within the same second would name its file "…10"
+    (or "…100") and be read first — what running tests/test_sb3.py before this file did.
+    The second file opens in a later second, so the points stay in step order."""
+    from tensorboard.summary.writer import event_file_writer
+
+    tb, out = tmp_path / "tb", tmp_path / "runs"
+    while str(event_file_writer._global_uid.get() + 1).strip("9"):
+        pass  # the next file takes 9 (or 99, ...), the one after 10 (or 100, ...)
+    train(_config(tb, seeds=(0,), iterations=4), out, progress=False)
+    train(_config(tb, seeds=(0,), iterations=8), out, progress=False)
+    events = tb / "mario" / "htspg-cauchy" / "seed_0"
+    counters = [p.name.rsplit(".", 1)[1] for p in sorted(events.glob("events.out.tfevents.*"))]
+    assert len(counters) == 2 and not counters[0].strip("9") and counters[1].startswith("10")
+    steps = [step for step, _ in read_scalars(events)["train/iteration"]]
+    assert steps == sorted(steps) and len(steps) == 9
+    assert_events_match_progress(tensorboard, events, out / "mario" / "htspg-cauchy" / "seed_0")
+
+
 def test_restart_and_a_late_flag(tmp_path: Path, tensorboard: Any) -> None:
     """A run trained without the flag gets its events when run again with it (its rows are
     written from the folder); --restart replaces the old events; another run folder writing

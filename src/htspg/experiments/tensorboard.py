@@ -101,6 +101,7 @@ class SeedBoard:
         if not new:
             return 0
         if self._writer is None:
+            wait_for_a_later_second(self.folder)
             self._writer = summary_writer()(log_dir=str(self.folder), flush_secs=FLUSH_SECS)
         from tensorboard.compat.proto.summary_pb2 import Summary
 
@@ -172,6 +173,26 @@ def make_log(directory: str, env: str, algo: str, policy: str, tag: str) -> Tens
     if not directory:
         return NoLog()
     return TensorBoardLog(Path(directory), env, algo, policy, tag)
+
+
+def wait_for_a_later_second(folder: Path) -> None:
+    """Sleep until a second later than the newest event file's in ``folder`` (at most one).
+
+    TensorBoard reads a folder's event files in name order, and a name is
+    ``events.out.tfevents.<time: 10 digits>.<host>.<pid>.<counter>`` with a process-wide
+    counter that is not zero-padded: two files opened in the same second can sort against
+    the order they were written in ("…10" before "…9", once other writers have pushed the
+    counter past 9), and a resumed run's events would then be read before the earlier ones.
+    A new file in a later second sorts after every file before it.
+    """
+    seconds = []
+    for path in folder.glob(EVENTS_GLOB):
+        field = path.name.split(".")[3:4]
+        if field and field[0].isdigit():
+            seconds.append(int(field[0]))
+    delay = max(seconds, default=-1) + 1 - time.time()
+    if delay > 0:
+        time.sleep(delay)
 
 
 def last_step(folder: Path) -> int:
