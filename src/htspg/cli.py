@@ -453,6 +453,7 @@ def _seed_list(text: str) -> tuple[int, ...]:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from htspg.experiments import catalog
+    from htspg.experiments.clone_cache import CACHE_FOLDER, share_fits
     from htspg.experiments.executors import make_executor
     from htspg.experiments.figures import run_figure
 
@@ -483,6 +484,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         if not tuned and fig.name not in catalog.UNTUNED_FIGURES:
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name
+        if any(e.overrides.get("bc_warm_start") for e in fig.entries):
+            share_fits(out / "runs", Path(args.out) / CACHE_FOLDER, {e.env for e in fig.entries})
         run_figure(fig, out, seeds=seeds, executor=executor, seeds_per_job=args.seeds_per_job)
         print(f"wrote {out / (fig.name + '.png')} and {out / (fig.name + '.md')}", file=sys.stderr)
         print((out / f"{fig.name}.md").read_text())

@@ -142,3 +142,55 @@ def test_the_cached_fit_is_the_fit(tmp_path: Path) -> None:
     fit = clone(comp.policy, theta0, comp.demonstrations, 30, 0.2, 5)
     loaded = cached_fit(stored.parent, stored.stem, lambda: pytest.fail("not stored"))
     assert np.array_equal(loaded.theta, fit.theta) and loaded.record() == fit.record()
+
+
+def test_figures_of_one_output_folder_share_their_fits(tmp_path: Path) -> None:
+    """`share_fits` turns two figures' caches into links to one folder of the output root:
+    the fits each had are kept (one file per key), a fit stored through one figure's link is
+    found through the other's, and sharing again changes nothing."""
+    theta = np.random.default_rng(2).standard_normal(9)
+    shared = tmp_path / CACHE_FOLDER
+    figures = [tmp_path / name / "runs" for name in ("hopper-snapshots", "hopper")]
+    for i, runs in enumerate(figures):  # each figure's own cache, as before sharing
+        cached_fit(runs / "hopper" / CACHE_FOLDER, "both", lambda: _fit(theta))
+        cached_fit(runs / "hopper" / CACHE_FOLDER, f"only{i}", lambda: _fit(theta))
+    (figures[0] / "hopper" / CACHE_FOLDER / "only0.npz.tmp").write_bytes(b"half")
+
+    def never() -> CloneFit:
+        raise AssertionError("fitted again")
+
+    for _ in range(2):
+        for runs in figures:
+            clone_cache.share_fits(runs, shared, ["hopper"])
+            link = runs / "hopper" / CACHE_FOLDER
+            assert link.is_symlink() and link.resolve() == (shared / "hopper").resolve()
+        assert sorted(p.name for p in (shared / "hopper").iterdir()) == [
+            "both.npz", "only0.npz", "only1.npz",
+        ]  # fmt: skip
+    cached_fit(figures[0] / "hopper" / CACHE_FOLDER, "new", lambda: _fit(theta))
+    loaded = cached_fit(figures[1] / "hopper" / CACHE_FOLDER, "new", never)
+    assert np.array_equal(loaded.theta, theta)
+
+
+def test_reproduce_shares_the_fits_of_a_figure_with_demonstrations(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`htspg reproduce hopper --out OUT` links OUT/hopper/runs/hopper/.bc-fits to
+    OUT/.bc-fits/hopper before it trains; a figure without a warm start gets no link."""
+    from htspg import cli
+    from htspg.experiments import figures
+
+    ran: list[Path] = []
+
+    def run_figure(fig: figures.Figure, out: Path, **kwargs: object) -> None:
+        ran.append(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"{fig.name}.md").write_text("")
+
+    monkeypatch.setattr(figures, "run_figure", run_figure)
+    for name in ("hopper", "sparse-1d"):
+        assert cli.main(["reproduce", name, "--quick", "--out", str(tmp_path)]) == 0
+    assert ran == [tmp_path / "hopper", tmp_path / "sparse-1d"]
+    link = tmp_path / "hopper" / "runs" / "hopper" / CACHE_FOLDER
+    assert link.is_symlink() and link.resolve() == (tmp_path / CACHE_FOLDER / "hopper").resolve()
+    assert not (tmp_path / "sparse-1d" / "runs").exists()

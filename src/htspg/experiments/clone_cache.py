@@ -8,6 +8,10 @@ repeat the same 10–40 s of Adam (docs/design.md §7). The first run that needs
 in ``OUT/<env>/.bc-fits/<key>.npz`` and the others load it, so every number is the one a fresh
 fit gives. Two processes that need the same fit at once both fit it and write the same file
 atomically. A damaged file is fitted again and replaced.
+
+``htspg reproduce`` shares one cache between the figures of its ``--out``
+(:func:`share_fits`): ``hopper`` loads the fits ``hopper-snapshots`` made of the same θ0,
+family and scale.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +68,37 @@ def cache_folder(seed_folder: Path) -> Path:
     """The fit cache of the output folder a seed's run folder ``OUT/<env>/<config>/seed_k``
     belongs to: ``OUT/<env>/.bc-fits``."""
     return Path(seed_folder).parent.parent / CACHE_FOLDER
+
+
+def share_fits(runs: Path, shared: Path, envs: Iterable[str]) -> None:
+    """Make each ``runs/<env>/.bc-fits`` (a figure's caches) a link to ``shared/<env>``, so
+    that the figures under one output folder load each other's fits. Fits already in a
+    figure's own cache are moved into the shared one first (the keys name their contents,
+    so two files of one key hold the same fit)."""
+    for env in envs:
+        link, target = Path(runs) / env / CACHE_FOLDER, Path(shared) / env
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+            if link.is_symlink() and link.resolve() == target.resolve():
+                continue
+            if link.is_dir() and not link.is_symlink():
+                for path in link.glob("*.npz"):
+                    if (target / path.name).exists():
+                        path.unlink()
+                    else:
+                        path.replace(target / path.name)
+                for path in link.iterdir():
+                    path.unlink()  # a temporary file of an interrupted write
+                link.rmdir()
+            elif link.is_symlink():
+                link.unlink()  # a link to another output folder's cache
+            link.parent.mkdir(parents=True, exist_ok=True)
+            link.symlink_to(target.resolve(), target_is_directory=True)
+        except OSError as exc:
+            raise HtspgError(
+                f"cannot share the behaviour-cloning fits of {link} in {target} "
+                f"({exc.strerror or exc}); choose another --out"
+            ) from exc
 
 
 def cached_fit(folder: Path, key: str, fit: Callable[[], CloneFit]) -> CloneFit:
