@@ -273,7 +273,8 @@ HOPPER_LONG_GAMMA = 0.995
 #: the labelled variants of Algorithm 1 in ``hopper``: tag → (what each adds, its label).
 #: Each changes one thing and runs its family's tuned σ (and, but for + adam, its η):
 #: a state-value baseline (§3), Adam on the tracked direction, a longer horizon, and the
-#: guidance weight held at w_0 rather than decayed by LOGO's rule on noisy returns
+#: guidance weight held at a tuned value (:data:`TUNED_AFTER`) rather than decayed from w_0 by
+#: LOGO's rule on noisy returns
 HOPPER_VARIANTS = {
     "baseline": ({"baseline": True}, "+ baseline (variant)"),
     "adam": ({"optimizer": "adam", "lr": HOPPER_ADAM_LR}, "+ adam (variant)"),
@@ -330,8 +331,9 @@ def _hopper_key(family: str, tag: str) -> str:
 #: the entries ``htspg tune`` leaves alone, by figure: entry key → (the entry whose tuned
 #: values it runs with, which of them), or None (its own settings). ``hopper``: each variant
 #: runs its family's Algorithm 1 σ (and its η, so that the variant's option is the only
-#: change — but + adam, whose step size is in other units); the run without
-#: demonstrations the Cauchy's; LOGO its own settings
+#: change — but + adam, whose step size is in other units); + constant guidance is tuned
+#: on top of it instead (:data:`TUNED_AFTER`); the run without demonstrations the Cauchy's;
+#: LOGO its own settings
 NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
     "hopper": {
         **{
