@@ -27,8 +27,8 @@ FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025, "beyo
 #: figures that give their tasks a multiple of the task's budget (``hopper-heavy-tailed``:
 #: half of Hopper's 10⁶ steps, so that 60 runs and their tuning fit in 2.5 hours of 2 cores;
 #: ``hopper``: half too, where LOGO has begun to succeed; with its tuning and the snapshots
-#: ≈ 2.9 hours of 2 cores at the throughput measured, issue 11 asks for at most 3,
-#: docs/design.md §7)
+#: over the 3 hours of 2 cores issue 11 asks for — MuJoCo alone needs ≈ 3.1 — as measured in
+#: docs/results.md, "Wall time on this machine")
 FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0, "hopper-heavy-tailed": 0.5, "hopper": 0.5}
 #: figures whose evaluations per run differ from the usual 40 (a Hopper evaluation plays up
 #: to 1000-step episodes in both modes: in ``hopper``'s 80 runs 40 would cost more than the
