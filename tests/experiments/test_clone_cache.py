@@ -154,7 +154,7 @@ def test_figures_of_one_output_folder_share_their_fits(tmp_path: Path) -> None:
     for i, runs in enumerate(figures):  # each figure's own cache, as before sharing
         cached_fit(runs / "hopper" / CACHE_FOLDER, "both", lambda: _fit(theta))
         cached_fit(runs / "hopper" / CACHE_FOLDER, f"only{i}", lambda: _fit(theta))
-    (figures[0] / "hopper" / CACHE_FOLDER / "only0.npz.tmp").write_bytes(b"half")
+    (figures[0] / "hopper" / CACHE_FOLDER / ".only0.npz.x7.tmp").write_bytes(b"half")
 
     def never() -> CloneFit:
         raise AssertionError("fitted again")

@@ -10,7 +10,7 @@ search), scored on tuning seeds 100–104, which are never reported.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
+from typing import Any, NamedTuple
 
 from htspg.distributions import family_names
 from htspg.envs import TASKS
@@ -358,14 +358,26 @@ NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
 #: rises from w_0 by about √10 a step to a term of ≈ 2 a step, above the sparse reward
 HOPPER_GUIDANCE_WEIGHTS = (0.1, 0.3, 1.0, 3.0)
 #: entries tuned after another entry's search, on top of its chosen values, by figure: entry
-#: key → (the source entry, which of its values it runs with). ``hopper``: + constant
+#: key → its source, the values it takes and its candidates. ``hopper``: + constant
 #: guidance's weight, at its family's Algorithm 1 σ and η (the weight the only change), the
 #: same four candidates and 200 iterations for both families
-TUNED_AFTER: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
+class TunedAfter(NamedTuple):
+    """An entry tuned on top of another entry's winner."""
+
+    source: str
+    """the entry whose search runs first"""
+    names: tuple[str, ...]
+    """the values taken from its winner"""
+    candidates: tuple[dict[str, Any], ...]
+    """the entry's own candidates, one stage"""
+
+
+TUNED_AFTER: dict[str, dict[str, TunedAfter]] = {
     "hopper": {
-        _hopper_key(family, "constant-guidance"): (
+        _hopper_key(family, "constant-guidance"): TunedAfter(
             _hopper_key(family, HOPPER_ALGORITHM_1),
             ("sigma", "learn_sigma", "lr"),
+            tuple({"guidance": w} for w in HOPPER_GUIDANCE_WEIGHTS),
         )
         for family in HOPPER_FAMILIES
     }
@@ -640,8 +652,9 @@ def tuning_candidates(
     size, and β or α where it has one; for TRPO and LOGO (no step size), three initial
     scales σ0. An HT-SPG entry of a :data:`SCALE_THEN_STEP` figure is searched in two
     stages, :func:`scale_then_step`, the second around ``winner``, the best so far."""
-    if entry_key(entry) in TUNED_AFTER.get(figure_name, {}):
-        return [] if stage else [{"guidance": w} for w in HOPPER_GUIDANCE_WEIGHTS]
+    after = TUNED_AFTER.get(figure_name, {}).get(entry_key(entry))
+    if after is not None:
+        return [] if stage else [dict(c) for c in after.candidates]
     if figure_name in SCALE_THEN_STEP and entry.algo == "htspg":
         return scale_then_step(stage, winner)
     if stage:
@@ -697,8 +710,8 @@ def inherited_values(
 ) -> dict[str, Any]:
     """The values a :data:`TUNED_AFTER` entry ``key`` takes from its source entry's record in
     ``chosen`` (none for any other entry, or while its source has no winner)."""
-    after = TUNED_AFTER.get(figure_name, {})
-    return _values_of(chosen, *after[key]) if key in after else {}
+    after = TUNED_AFTER.get(figure_name, {}).get(key)
+    return {} if after is None else _values_of(chosen, after.source, after.names)
 
 
 def tuning_rounds(figure_name: str, keys: list[str]) -> list[list[str]]:

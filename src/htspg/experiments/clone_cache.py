@@ -87,8 +87,8 @@ def share_fits(runs: Path, shared: Path, envs: Iterable[str]) -> None:
                         path.unlink()
                     else:
                         path.replace(target / path.name)
-                for path in link.iterdir():
-                    path.unlink()  # a temporary file of an interrupted write
+                for path in link.glob(".*.tmp"):
+                    path.unlink()  # left by an interrupted write (htspg.atomic)
                 link.rmdir()
             elif link.is_symlink():
                 link.unlink()  # a link to another output folder's cache

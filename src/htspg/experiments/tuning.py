@@ -9,11 +9,13 @@ rl-zoo3's tuned values), nor are a figure's :data:`catalog.NOT_TUNED` entries (w
 another entry's tuned values, or their own settings). A search may have stages: a later
 stage's candidates are built around the best of the earlier ones (``hopper``: the policy
 scale first, then the step size at that scale), and a candidate run before is not run
-again. The candidate with the highest mean final success rate wins (ties: the higher mean
-final return, then the first listed; ``hopper``: the return first,
-:data:`catalog.TUNING_SCORES`). The result, with every candidate's score and the command that
-produced it, is written to ``src/htspg/experiments/tuned/<figure>.json``, which
-``htspg reproduce`` then applies.
+again. An entry of :data:`catalog.TUNED_AFTER` is searched after its source, at the source's
+winner (``hopper``: + constant guidance's weight). ``only`` (``htspg tune FIG --entry KEY``)
+tunes some entries again and keeps the others' stored records. The candidate with the
+highest mean final success rate wins (ties: the higher mean final return, then the first
+listed; ``hopper``: the return first, :data:`catalog.TUNING_SCORES`). The result, with every
+candidate's score and the command that produced it, is written to
+``src/htspg/experiments/tuned/<figure>.json``, which ``htspg reproduce`` then applies.
 """
 
 from __future__ import annotations
@@ -64,8 +66,8 @@ def tuning_jobs(
         key = catalog.entry_key(entry)
         if keys is not None and key not in keys:
             continue
-        source = catalog.TUNED_AFTER.get(name, {}).get(key)
-        if source and "chosen" not in earlier.get(source[0], {}):
+        after = catalog.TUNED_AFTER.get(name, {}).get(key)
+        if after is not None and "chosen" not in earlier.get(after.source, {}):
             continue  # it waits for its source's winner
         inherited = catalog.inherited_values(name, key, earlier)
         before = [c["overrides"] for c in earlier.get(key, {}).get("candidates", [])]
@@ -151,13 +153,12 @@ def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
 
 def _check_sources(name: str, keys: list[str], entries: dict[str, dict[str, Any]]) -> None:
     """Every :data:`catalog.TUNED_AFTER` entry of ``keys`` needs its source's winner."""
-    after = catalog.TUNED_AFTER.get(name, {})
     for key in keys:
-        source = after.get(key, (None,))[0]
-        if source is not None and "chosen" not in entries.get(source, {}):
+        after = catalog.TUNED_AFTER.get(name, {}).get(key)
+        if after is not None and "chosen" not in entries.get(after.source, {}):
             raise HtspgError(
-                f"{key} is tuned at the winner of {source}, which has none stored: run "
-                f"htspg tune {name} --entry {source} first"
+                f"{key} is tuned at the winner of {after.source}, which has none stored: run "
+                f"htspg tune {name} --entry {after.source} first"
             )
 
 
