@@ -280,6 +280,24 @@ def test_tune_only_some_entries_keeps_the_others_stored(tmp_path: Path) -> None:
     write_json(stored, {"entries": {}})
     with pytest.raises(HtspgError, match="--entry hopper/htspg-cauchy-alg1 first"):
         tune("hopper", tmp_path, executor=executor, write_to=stored, only=only[:1])
+    stored.write_text("{half")
+    with pytest.raises(HtspgError, match=f"cannot read the stored tuning {stored}"):
+        tune("hopper", tmp_path, executor=executor, write_to=stored, only=only[:1])
+
+
+def test_retuning_a_source_alone_names_the_entries_tuned_on_top_of_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`--entry hopper/htspg-cauchy-alg1` alone: a note that + constant guidance keeps the
+    weight it was tuned with at the old winner, and how to tune it again."""
+    tune(
+        "hopper", tmp_path, executor=_Scored(), write_to=tmp_path / "hopper.json",
+        progress=False, only=("hopper/htspg-cauchy-alg1",),
+    )  # fmt: skip
+    err = capsys.readouterr().err
+    assert "note: hopper/htspg-cauchy-constant-guidance keeps the values" in err
+    assert "add --entry hopper/htspg-cauchy-constant-guidance" in err
+    assert "gaussian-constant-guidance" not in err
 
 
 def test_hopper_figure_writes_its_panels_finals_and_comparisons(tmp_path: Path) -> None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -136,7 +137,13 @@ def tune(
 
 def _stored(path: Path) -> dict[str, Any]:
     """The tuning record stored at ``path`` (empty when there is none)."""
-    return json.loads(path.read_text()) if path.exists() else {}
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except (OSError, ValueError) as exc:
+        raise HtspgError(
+            f"cannot read the stored tuning {path} ({exc}); restore it (git checkout) or tune "
+            "the whole figure without --entry"
+        ) from exc
 
 
 def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
@@ -147,6 +154,13 @@ def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
         raise HtspgError(
             f"--entry {unknown[0]} is not a tuned entry of {name}; its tuned entries are "
             f"{', '.join(keys)}"
+        )
+    after = catalog.TUNED_AFTER.get(name, {})
+    for key in (k for k, a in after.items() if a.source in only and k not in only):
+        print(
+            f"htspg: note: {key} keeps the values it was tuned with at the earlier winner of "
+            f"{after[key].source}; add --entry {key} to tune it again at the new one",
+            file=sys.stderr,
         )
     return keys
 
