@@ -357,10 +357,6 @@ NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
 #: the term pays 0.1 × (−log D ≈ 0.69) ≈ 0.07 a step beside the sparse reward's 1, so the grid
 #: rises from w_0 by about √10 a step to a term of ≈ 2 a step, above the sparse reward
 HOPPER_GUIDANCE_WEIGHTS = (0.1, 0.3, 1.0, 3.0)
-#: entries tuned after another entry's search, on top of its chosen values, by figure: entry
-#: key → its source, the values it takes and its candidates. ``hopper``: + constant
-#: guidance's weight, at its family's Algorithm 1 σ and η (the weight the only change), the
-#: same four candidates and 200 iterations for both families
 class TunedAfter(NamedTuple):
     """An entry tuned on top of another entry's winner."""
 
@@ -372,6 +368,10 @@ class TunedAfter(NamedTuple):
     """the entry's own candidates, one stage"""
 
 
+#: entries tuned after another entry's search, on top of its chosen values, by figure: entry
+#: key → its source, the values it takes and its candidates. ``hopper``: + constant
+#: guidance's weight, at its family's Algorithm 1 σ and η (the weight the only change), the
+#: same four candidates and 200 iterations for both families
 TUNED_AFTER: dict[str, dict[str, TunedAfter]] = {
     "hopper": {
         _hopper_key(family, "constant-guidance"): TunedAfter(

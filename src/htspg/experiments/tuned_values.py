@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from htspg.envs.base import BatchedTask
+from htspg.errors import HtspgError
 
 TUNED_DIR = Path(__file__).parent / "tuned"
 #: evaluations over a run with a step budget, spaced evenly by environment steps
@@ -25,8 +26,19 @@ ITERATION_CAP = 1_000_000
 
 def load_tuned(name: str) -> dict[str, Any]:
     """The stored tuning result of a figure (empty when it has not been tuned)."""
-    path = TUNED_DIR / f"{name}.json"
-    return json.loads(path.read_text()) if path.exists() else {}
+    return read_tuned(TUNED_DIR / f"{name}.json")
+
+
+def read_tuned(path: Path) -> dict[str, Any]:
+    """The tuning record stored at ``path`` (empty when there is none); a damaged one is an
+    :class:`HtspgError` naming the file."""
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except (OSError, ValueError) as exc:
+        raise HtspgError(
+            f"cannot read the stored tuning {path} ({exc}); restore it (git checkout -- {path}) "
+            "or tune its figure again"
+        ) from exc
 
 
 def tuned_values(figure: str, key: str) -> dict[str, Any]:
@@ -51,5 +63,6 @@ __all__ = [
     "TUNED_DIR",
     "budget_values",
     "load_tuned",
+    "read_tuned",
     "tuned_values",
 ]

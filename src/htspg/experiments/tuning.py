@@ -21,7 +21,6 @@ candidate's score and the command that produced it, is written to
 from __future__ import annotations
 
 import datetime as dt
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ from htspg.experiments.config import make_config
 from htspg.experiments.executors import Executor, InProcessExecutor, JobResult
 from htspg.experiments.grid import Job, split_jobs
 from htspg.experiments.store import write_json
-from htspg.experiments.tuned_values import TUNED_DIR
+from htspg.experiments.tuned_values import TUNED_DIR, read_tuned
 
 #: the words for a score key in a tuning record
 SCORE_WORDS = {
@@ -109,14 +108,19 @@ def tune(
         source = catalog.TUNED_FROM[name]
         raise HtspgError(f"{name} runs the tuned values of {source}: run htspg tune {source}")
     write_to = write_to or TUNED_DIR / f"{name}.json"
-    stored = _stored(write_to) if only else {}
+    stored = read_tuned(write_to) if only else {}
     keys = _tuned_keys(name, only)
     entries = {k: v for k, v in stored.get("entries", {}).items() if k not in only}
     score = catalog.TUNING_SCORES.get(name, catalog.DEFAULT_TUNING_SCORE)
-    search = _Search(name, Path(out), seeds, executor or InProcessExecutor(), seeds_per_job)
+    executor = executor or InProcessExecutor()
     for round_keys in catalog.tuning_rounds(name, list(only) or keys):
         _check_sources(name, round_keys, entries)
-        entries.update(search.run(round_keys, entries, score, progress))
+        entries.update(
+            _search(
+                name, Path(out), seeds, round_keys, entries, executor, seeds_per_job, score,
+                progress,
+            )
+        )
     words = [SCORE_WORDS.get(key, key) for key in score]
     record = {
         "figure": name,
@@ -133,17 +137,6 @@ def tune(
         record.update({k: stored[k] for k in ("command", "date") if k in stored})
     write_json(write_to, record)
     return record
-
-
-def _stored(path: Path) -> dict[str, Any]:
-    """The tuning record stored at ``path`` (empty when there is none)."""
-    try:
-        return json.loads(path.read_text()) if path.exists() else {}
-    except (OSError, ValueError) as exc:
-        raise HtspgError(
-            f"cannot read the stored tuning {path} ({exc}); restore it (git checkout) or tune "
-            "the whole figure without --entry"
-        ) from exc
 
 
 def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
@@ -176,48 +169,32 @@ def _check_sources(name: str, keys: list[str], entries: dict[str, dict[str, Any]
             )
 
 
-class _Search:
-    """One figure's staged search over the candidates of some of its entries."""
-
-    def __init__(
-        self,
-        name: str,
-        out: Path,
-        seeds: tuple[int, ...],
-        executor: Executor,
-        seeds_per_job: int | None,
-    ) -> None:
-        self.name, self.out, self.seeds = name, out, seeds
-        self.executor, self.seeds_per_job = executor, seeds_per_job
-
-    def run(
-        self,
-        keys: list[str],
-        earlier: dict[str, dict[str, Any]],
-        score: tuple[str, ...],
-        progress: bool,
-    ) -> dict[str, dict[str, Any]]:
-        """Search ``keys`` stage after stage (``earlier``: the records they may build on);
-        return each key's record."""
-        scores: dict[str, dict[int, dict[str, Any]]] = {}
-        records: dict[str, dict[str, Any]] = {}
-        stage = 0
-        # by default one job per candidate, its tuning seeds stepped together: many jobs for
-        # every worker
-        while planned := tuning_jobs(
-            self.name,
-            self.out,
-            self.seeds,
-            stage,
-            {**earlier, **records},
-            self.seeds_per_job,
-            keys,
-        ):
-            results = self.executor.run([job for *_, job in planned], progress=progress)
-            _collect(planned, results, scores, stage, score)
-            records = {key: _choose(by_index, score) for key, by_index in scores.items()}
-            stage += 1
-        return records
+def _search(
+    name: str,
+    out: Path,
+    seeds: tuple[int, ...],
+    keys: list[str],
+    earlier: dict[str, dict[str, Any]],
+    executor: Executor,
+    seeds_per_job: int | None,
+    score: tuple[str, ...],
+    progress: bool,
+) -> dict[str, dict[str, Any]]:
+    """Search the entries ``keys`` of figure ``name`` stage after stage (``earlier``: the
+    records they may build on); return each key's record."""
+    scores: dict[str, dict[int, dict[str, Any]]] = {}
+    records: dict[str, dict[str, Any]] = {}
+    stage = 0
+    # by default one job per candidate, its tuning seeds stepped together: many jobs for
+    # every worker
+    while planned := tuning_jobs(
+        name, out, seeds, stage, {**earlier, **records}, seeds_per_job, keys
+    ):
+        results = executor.run([job for *_, job in planned], progress=progress)
+        _collect(planned, results, scores, stage, score)
+        records = {key: _choose(by_index, score) for key, by_index in scores.items()}
+        stage += 1
+    return records
 
 
 def _collect(
