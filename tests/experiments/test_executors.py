@@ -263,10 +263,24 @@ def _pool_workers(parent: int, count: int = 1) -> list[int]:
 
 
 def _alive(pid: int) -> bool:
+    """Whether any thread of process ``pid`` is not yet dead.
+
+    The thread-group leader shows ``Z`` as soon as it has exited, while another of its threads
+    may still be exiting with the process's files (and so its run folder's flock) open; only
+    when every thread is a zombie or gone is the lock released.
+    """
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        threads = os.listdir(f"/proc/{pid}/task")
     except OSError:
         return False
+    for tid in threads:
+        try:
+            stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+        except OSError:
+            continue
+        if stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X"):
+            return True
+    return False
 
 
 def test_killed_pool_worker_resumes_from_checkpoint(
