@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from processes import alive
 
 from htspg.errors import HtspgError
 from htspg.experiments.executors import (
@@ -179,7 +180,7 @@ def _lock_holder(seed_dir: Path) -> list[int]:
         pid = int((seed_dir / LOCK_NAME).read_text().split()[0])
     except (OSError, IndexError, ValueError):
         return []
-    return [pid] if _alive(pid) else []
+    return [pid] if alive(pid) else []
 
 
 def _run_in_thread(fn: Callable[[], list[JobResult]]) -> tuple[threading.Thread, dict]:
@@ -262,27 +263,6 @@ def _pool_workers(parent: int, count: int = 1) -> list[int]:
     return workers if len(workers) >= count else []
 
 
-def _alive(pid: int) -> bool:
-    """Whether any thread of process ``pid`` is not yet dead.
-
-    The thread-group leader shows ``Z`` as soon as it has exited, while another of its threads
-    may still be exiting with the process's files (and so its run folder's flock) open; only
-    when every thread is a zombie or gone is the lock released.
-    """
-    try:
-        threads = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return False
-    for tid in threads:
-        try:
-            stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
-        except OSError:
-            continue
-        if stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X"):
-            return True
-    return False
-
-
 def test_killed_pool_worker_resumes_from_checkpoint(
     long_reference: dict[str, Any], tmp_path: Path
 ) -> None:
@@ -324,7 +304,7 @@ def test_killed_sweep_command_leaves_no_workers_and_resumes(
         driver.kill()
         driver.wait(timeout=30)
     # the orphans' watchdog polls every 0.5 s; a loaded machine may take far longer to run it
-    _wait_for(lambda: not any(_alive(pid) for pid in workers), 120, "orphaned workers to exit")
+    _wait_for(lambda: not any(alive(pid) for pid in workers), 120, "orphaned workers to exit")
     assert main([*command, "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["counts"]["failed"] == 0 and report["counts"]["done"] >= 1

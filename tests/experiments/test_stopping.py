@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import alive, thread_states
 from run_numbers import numbers_of_run
 
 from htspg.cli import main
@@ -172,6 +173,84 @@ def test_the_lock_of_a_killed_process_is_taken_over(tmp_path: Path) -> None:
     with runfolder.locked([folder]):
         pid, _ = (folder / runfolder.LOCK_NAME).read_text().split()
     assert int(pid) == os.getpid()
+
+
+#: a holder whose main thread exits (the process's leader becomes a zombie) while another
+#: thread keeps the lock a little longer, as a dying worker's last thread does
+EXITING_HOLDER = (
+    "import ctypes, os, sys, threading, time\n"
+    "from pathlib import Path\n"
+    "from htspg.experiments.runfolder import locked\n"
+    "def hold() -> None:\n"
+    "    with locked([Path(sys.argv[1])]):\n"
+    "        print('held', flush=True)\n"
+    "        time.sleep(float(sys.argv[2]))\n"
+    "        os._exit(0)\n"
+    "threading.Thread(target=hold).start()\n"
+    "time.sleep(0.5)\n"
+    "ctypes.CDLL(None).pthread_exit(None)\n"
+)
+
+
+def _exiting_holder(folder: Path, hold_s: float) -> subprocess.Popen[str]:
+    """A process holding ``folder``'s lock whose main thread has ended (a zombie leader)."""
+    holder = subprocess.Popen(
+        [sys.executable, "-c", EXITING_HOLDER, str(folder), str(hold_s)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+    deadline = time.monotonic() + 30
+    while not runfolder.main_thread_ended(holder.pid) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return holder
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux's /proc")
+def test_the_lock_of_an_exiting_process_is_waited_for(tmp_path: Path) -> None:
+    """A holder whose main thread has ended but whose last thread still holds the lock is
+    exiting: its lock is waited for and taken, not refused."""
+    folder = runfolder.run_dir(tmp_path, "mario", "rpg", "gaussian", 0)
+    holder = _exiting_holder(folder, hold_s=2.0)
+    try:
+        assert sorted(thread_states(holder.pid)) == ["S", "Z"]  # one still holds the lock
+        started = time.monotonic()
+        with runfolder.locked([folder]):
+            pid, _ = (folder / runfolder.LOCK_NAME).read_text().split()
+        assert int(pid) == os.getpid() and time.monotonic() - started > 0.5
+        assert not alive(holder.pid)
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_the_exited_named_holder_is_waited_for_only_so_long(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A lock file naming a process that is gone, while the lock is still held: refused after
+    the wait, with the usual line; a live named holder is refused at once."""
+    import socket
+
+    from htspg.errors import HtspgError
+
+    folder = runfolder.run_dir(tmp_path, "mario", "rpg", "gaussian", 0)
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    monkeypatch.setattr(runfolder, "EXITING_HOLDER_WAIT_S", 0.3)
+    with runfolder.locked([folder]):
+        lock = folder / runfolder.LOCK_NAME
+        lock.write_text(f"{gone.stdout.strip()} {socket.gethostname()}\n")
+        started = time.monotonic()
+        with pytest.raises(HtspgError, match=f"in use by process {gone.stdout.strip()} on"):
+            with runfolder.locked([folder]):
+                pass
+        assert time.monotonic() - started >= 0.3
+        lock.write_text(f"{os.getpid()} {socket.gethostname()}\n")
+        started = time.monotonic()
+        with pytest.raises(HtspgError, match=f"in use by process {os.getpid()} on"):
+            with runfolder.locked([folder]):
+                pass
+        assert time.monotonic() - started < 0.3
 
 
 def test_a_lock_that_cannot_be_written_is_one_line(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -103,6 +104,8 @@ def check_writable(out: Path) -> None:
 
 
 LOCK_NAME = ".htspg.lock"
+#: how long the lock of a holder whose main thread has ended is waited for (``_take_flock``)
+EXITING_HOLDER_WAIT_S = 10.0
 
 
 @contextmanager
@@ -111,8 +114,8 @@ def locked(folders: Iterable[Path]) -> Iterator[None]:
 
     The lock is an ``flock`` on ``<folder>/.htspg.lock``, which also names its holder (process
     id and host). The operating system releases it when the holder exits, however it ends, so
-    the lock of a killed process is taken over without a word. A folder another process holds
-    is an error naming that process.
+    the lock of a killed process is taken over without a word (once its last thread has gone,
+    which is waited for). A folder another process holds is an error naming that process.
     """
     with ExitStack() as stack:
         for folder in folders:
@@ -122,7 +125,6 @@ def locked(folders: Iterable[Path]) -> Iterator[None]:
 
 @contextmanager
 def _lock(folder: Path) -> Iterator[None]:
-    import fcntl
     import socket
 
     path = folder / LOCK_NAME
@@ -132,15 +134,13 @@ def _lock(folder: Path) -> Iterator[None]:
     except OSError as exc:
         raise write_error(path, exc) from exc
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 200, 0).decode(errors="replace").split()
+        if not _take_flock(fd):
+            holder = _holder(fd)
             who = f"process {holder[0]} on {holder[1]}" if len(holder) >= 2 else "another process"
             raise HtspgError(
                 f"run folder {folder} is in use by {who}; wait for it to finish, or stop it "
                 "(the same command then resumes the run)"
-            ) from None
+            )
         try:
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
@@ -149,6 +149,63 @@ def _lock(folder: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)  # closing releases the flock
+
+
+def _take_flock(fd: int) -> bool:
+    """Take the lock on ``fd`` now, or once a holder that is exiting lets it go.
+
+    An exiting process shows as a zombie as soon as its main thread has ended, but holds its
+    flock until its last thread has closed its files: seconds, under heavy I/O, for the
+    orphaned worker of a SIGKILLed sweep. The lock of such a holder (named in the lock file,
+    on this host) is waited for up to :data:`EXITING_HOLDER_WAIT_S`; a live holder's is
+    refused at once.
+    """
+    import fcntl
+    import socket
+
+    def take() -> bool:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        return True
+
+    if take():
+        return True
+    holder = _holder(fd)
+    if len(holder) < 2 or holder[1] != socket.gethostname() or not holder[0].isdigit():
+        return False
+    if not main_thread_ended(int(holder[0])):
+        return False
+    deadline = time.monotonic() + EXITING_HOLDER_WAIT_S
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if take():
+            return True
+    return False
+
+
+def _holder(fd: int) -> list[str]:
+    """The process id and host a lock file names (fewer fields if it names none)."""
+    return os.pread(fd, 200, 0).decode(errors="replace").split()
+
+
+def main_thread_ended(pid: int) -> bool:
+    """Whether process ``pid`` is gone or its main thread has ended (a zombie leader: the
+    process is exiting, though its last threads may still hold its files open)."""
+    if not Path("/proc/self/stat").exists():  # no procfs (macOS): whether the pid is gone
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        except OSError:
+            return False
+        return False
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
 
 
 def write_config(
