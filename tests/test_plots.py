@@ -57,6 +57,21 @@ def test_learning_curves_png_has_one_column_per_panel(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("*.tmp*"))  # written atomically: no temporary left behind
 
 
+def test_a_long_legend_makes_the_figure_taller_not_the_panels_shorter(tmp_path: Path) -> None:
+    """Twelve configurations in one panel (as in `hopper`): one legend row each, and the
+    figure grows by them, so the panels keep the height they have with a one-row legend."""
+    from htspg.plots import LEGEND_ROW_IN, PANELS_HEIGHT_IN
+
+    few = [_curves("HT-SPG (Cauchy)", 1.0), _curves("RPG (Gaussian)", 0.2)]
+    many = [_curves(f"HT-SPG (Cauchy) + variant number {i}", 0.5) for i in range(12)]
+    short, tall = tmp_path / "short.png", tmp_path / "tall.png"
+    plot_learning_curves([Panel("Sparse Hopper", few)], short)
+    plot_learning_curves([Panel("Sparse Hopper", many)], tall)
+    dpi = 110
+    assert Image.open(short).size[1] == round((PANELS_HEIGHT_IN + LEGEND_ROW_IN) * dpi)
+    assert Image.open(tall).size[1] == round((PANELS_HEIGHT_IN + 12 * LEGEND_ROW_IN) * dpi)
+
+
 def test_metric_curves_png_and_table_rows(tmp_path: Path) -> None:
     steps = np.linspace(0, 1000, 11)
     values = {"m1": np.ones((2, 11)), "m2": np.zeros((2, 11)), "m3": np.ones((2, 11))}

@@ -26,6 +26,10 @@ if TYPE_CHECKING:
     from htspg.experiments.curves import SeedCurves
 
 Array = np.ndarray
+#: a learning-curve figure's height: its two rows of panels and the title, plus one
+#: :data:`LEGEND_ROW_IN` for each row of the legend below them
+PANELS_HEIGHT_IN = 6.4
+LEGEND_ROW_IN = 0.2
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,9 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     """
     n = len(panels)
     width = 4.6 * n
-    fig, axes = plt.subplots(2, n, figsize=(width, 7.0), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        2, n, figsize=(width, PANELS_HEIGHT_IN), squeeze=False, layout="constrained"
+    )
     colours = label_colours([c.label for panel in panels for c in panel.curves])
     dashed = False
     for col, panel in enumerate(panels):
@@ -84,6 +90,9 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     handles, labels = list(legend.values()), list(legend)
     ncol = legend_columns(labels, width, most=4)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
+    # the legend's rows add to the height rather than squeeze the panels: `hopper`'s twelve
+    # configurations in one column left each axis too short for its label
+    fig.set_size_inches(width, PANELS_HEIGHT_IN + LEGEND_ROW_IN * -(-len(labels) // ncol))
     label = "mean" if statistic == "mean" else "interquartile mean"
     modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
     fig.suptitle(f"{label} over seeds, 95% bootstrap interval{modes}", fontsize=11)
