@@ -194,3 +194,33 @@ def test_reproduce_shares_the_fits_of_a_figure_with_demonstrations(
     link = tmp_path / "hopper" / "runs" / "hopper" / CACHE_FOLDER
     assert link.is_symlink() and link.resolve() == (tmp_path / CACHE_FOLDER / "hopper").resolve()
     assert not (tmp_path / "sparse-1d" / "runs").exists()
+
+
+def test_the_jobs_making_fits_go_first_and_the_rest_keep_their_order(tmp_path: Path) -> None:
+    """A variant that loads seed 1's fit no longer comes up while another worker still
+    makes it: each (fit settings, seeds) group's first job is moved ahead, once."""
+    from htspg.experiments.grid import Job, split_jobs
+
+    def jobs(tag: str, **changes: object) -> list[Job]:
+        config = make_config("hopper", "htspg", "cauchy", seeds=(0, 1), tag=tag,
+                             **{**SMALL, **changes})  # fmt: skip
+        return split_jobs(config, tmp_path, 1)
+
+    order = [
+        *jobs("alg1"),
+        *jobs("adam", optimizer="adam"),
+        *jobs("scratch", bc_warm_start=False),
+        *jobs("wider", sigma=0.05),
+    ]
+    labels = [job.label for job in clone_cache.fits_first(order)]
+    assert labels == [
+        "hopper htspg-cauchy-alg1 seeds 0",
+        "hopper htspg-cauchy-alg1 seeds 1",
+        "hopper htspg-cauchy-wider seeds 0",
+        "hopper htspg-cauchy-wider seeds 1",
+        "hopper htspg-cauchy-adam seeds 0",
+        "hopper htspg-cauchy-adam seeds 1",
+        "hopper htspg-cauchy-scratch seeds 0",
+        "hopper htspg-cauchy-scratch seeds 1",
+    ]
+    assert clone_cache.fits_first(order[4:6]) == order[4:6]  # no warm start: as given

@@ -19,8 +19,9 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -30,6 +31,9 @@ from htspg.errors import HtspgError
 from htspg.experiments.config import TrainConfig
 from htspg.experiments.store import load_checkpoint, save_checkpoint
 from htspg.imitation import CloneFit, FitQuality
+
+if TYPE_CHECKING:
+    from htspg.experiments.grid import Job
 
 #: raised whenever :func:`htspg.imitation.clone`'s arithmetic changes, so that fits stored
 #: by an earlier version are not taken for the new one's
@@ -62,6 +66,29 @@ def fit_key(config: TrainConfig, theta0: np.ndarray, demos: Demonstrations) -> s
         digest.update(f"{contiguous.dtype}{contiguous.shape}".encode())
         digest.update(contiguous.tobytes())
     return digest.hexdigest()
+
+
+def fits_first(jobs: Sequence[Job]) -> list[Job]:
+    """``jobs`` with the first job to need each fit moved to the front (their order kept).
+
+    A parallel executor hands out jobs in order. In the given order a job that loads a fit
+    can start while another worker is still making it, and then makes it a second time
+    (``hopper --quick``: 110 s of a core, a tenth of the figure). Jobs making fits first,
+    then the ones loading them, gives every number unchanged with no fit made twice. The
+    fit's θ0 depends on the seed and :data:`FIT_FIELDS` alone, which group the jobs.
+    """
+    makers: list[Job] = []
+    rest: list[Job] = []
+    seen: set[tuple[object, ...]] = set()
+    for job in jobs:
+        config = job.config
+        group = (config.seeds, *(json.dumps(getattr(config, f), default=list) for f in FIT_FIELDS))
+        if config.bc_warm_start and group not in seen:
+            seen.add(group)
+            makers.append(job)
+        else:
+            rest.append(job)
+    return makers + rest
 
 
 def cache_folder(seed_folder: Path) -> Path:

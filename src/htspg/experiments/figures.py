@@ -12,6 +12,7 @@ import numpy as np
 
 from htspg.envs import TASKS
 from htspg.errors import HtspgError
+from htspg.experiments.clone_cache import fits_first
 from htspg.experiments.comparisons import Compared, comparison_tables
 from htspg.experiments.config import TrainConfig, make_config
 from htspg.experiments.curves import SeedCurves, load_curves
@@ -64,13 +65,14 @@ def figure_jobs(
     seeds: tuple[int, ...] | None = None,
     seeds_per_job: int | None = None,
 ) -> list[Job]:
-    """The jobs that train every entry of ``figure`` into ``out/runs``, in entry order."""
+    """The jobs that train every entry of ``figure`` into ``out/runs``, in entry order but
+    for the first job to need each behaviour-cloning fit, which go first (``fits_first``)."""
     seeds = seeds or figure.seeds
     jobs: list[Job] = []
     for entry in figure.entries:
         config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
         jobs.extend(split_jobs(config, Path(out) / "runs", seeds_per_job))
-    return jobs
+    return fits_first(jobs)
 
 
 def run_figure(
