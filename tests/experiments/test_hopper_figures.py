@@ -88,7 +88,7 @@ def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> Non
     assert all(set(pair) <= set(entries) for pair in fig.comparisons)
     quick = catalog.figure("hopper", quick=True)
     assert {e.overrides["max_env_steps"] for e in quick.entries} == {50_000}
-    assert quick.quick_seeds == 3 and "3 seeds by default" in quick.description
+    assert quick.quick_seeds == 2 and "2 seeds by default" in quick.description
 
 
 def test_snapshots_are_hoppers_algorithm_1_at_iteration_400_with_its_tuned_values() -> None:
@@ -109,7 +109,7 @@ def test_snapshots_are_hoppers_algorithm_1_at_iteration_400_with_its_tuned_value
     assert snaps.comparisons == (catalog.HOPPER_FAMILY_PAIR,)
     quick = catalog.figure("hopper-snapshots", quick=True)
     assert {e.overrides["iterations"] for e in quick.entries} == {40}
-    assert quick.quick_seeds == 3
+    assert quick.quick_seeds == 2
 
 
 def test_hopper_tuning_searches_each_familys_scale_then_step_size() -> None:

@@ -65,8 +65,9 @@ FULL_BUDGET_TUNING = ("beyond-paper",)
 SNAPSHOT_ITERATIONS = 400
 SNAPSHOT_QUICK_ITERATIONS = 40
 #: the seeds of ``hopper --quick`` and ``hopper-snapshots --quick`` by default: each
-#: warm-started seed fits its BC first (≈ 20 s), so 10 seeds would take more than 10 minutes
-HOPPER_QUICK_SEEDS = 3
+#: warm-started seed fits its BC to convergence first (70–170 s of a core a fit and family),
+#: so 3 seeds took 11 min 48 s of this 2-core machine on 2026-12-22, over issue 11's 10
+HOPPER_QUICK_SEEDS = 2
 SIGMAS = (0.01, 0.05, 0.1)
 FAMILY_LABELS = {
     "gaussian": "Gaussian",
