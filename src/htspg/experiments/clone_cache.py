@@ -73,9 +73,10 @@ def fits_first(jobs: Sequence[Job]) -> list[Job]:
 
     A parallel executor hands out jobs in order. In the given order a job that loads a fit
     can start while another worker is still making it, and then makes it a second time
-    (``hopper --quick``: 110 s of a core, a tenth of the figure). Jobs making fits first,
-    then the ones loading them, gives every number unchanged with no fit made twice. The
-    fit's θ0 depends on the seed and :data:`FIT_FIELDS` alone, which group the jobs.
+    (``hopper --quick`` with 3 seeds: 110 s of a core, 8% of the figure's). With the jobs
+    that make fits first, no fit is made twice and every number is unchanged. Jobs are
+    grouped by their seeds and :data:`FIT_FIELDS`, what θ0 and the fit depend on; a wrong
+    group would cost time, never a number, since :func:`fit_key` decides what is loaded.
     """
     makers: list[Job] = []
     rest: list[Job] = []
