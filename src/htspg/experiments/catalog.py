@@ -358,6 +358,8 @@ NOT_TUNED: dict[str, dict[str, tuple[str, tuple[str, ...]] | None]] = {
 #: the term pays 0.1 × (−log D ≈ 0.69) ≈ 0.07 a step beside the sparse reward's 1, so the grid
 #: rises from w_0 by about √10 a step to a term of ≈ 2 a step, above the sparse reward
 HOPPER_GUIDANCE_WEIGHTS = (0.1, 0.3, 1.0, 3.0)
+
+
 class TunedAfter(NamedTuple):
     """An entry tuned on top of another entry's winner."""
 
@@ -713,6 +715,15 @@ def inherited_values(
     ``chosen`` (none for any other entry, or while its source has no winner)."""
     after = TUNED_AFTER.get(figure_name, {}).get(key)
     return {} if after is None else _values_of(chosen, after.source, after.names)
+
+
+def missing_source(figure_name: str, key: str, chosen: dict[str, dict[str, Any]]) -> str | None:
+    """The source of a :data:`TUNED_AFTER` entry ``key`` while it has no winner in ``chosen``
+    (None for any other entry, or once its source has one)."""
+    after = TUNED_AFTER.get(figure_name, {}).get(key)
+    if after is None or "chosen" in chosen.get(after.source, {}):
+        return None
+    return after.source
 
 
 def tuning_rounds(figure_name: str, keys: list[str]) -> list[list[str]]:

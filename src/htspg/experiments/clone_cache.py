@@ -21,7 +21,7 @@ import json
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -58,14 +58,19 @@ FIT_FIELDS = (
 def fit_key(config: TrainConfig, theta0: np.ndarray, demos: Demonstrations) -> str:
     """The hex digest naming the fit of ``theta0`` on ``demos`` under ``config``'s policy and
     behaviour-cloning settings (and this fit revision and torch version)."""
-    settings = {name: getattr(config, name) for name in FIT_FIELDS}
-    header = {"revision": FIT_REVISION, "torch": torch.__version__, **settings}
+    header = {"revision": FIT_REVISION, "torch": torch.__version__, **fit_settings(config)}
     digest = hashlib.sha256(json.dumps(header, sort_keys=True, default=list).encode())
     for array in (theta0, demos.obs, demos.action, demos.episode_length):
         contiguous = np.ascontiguousarray(array)
         digest.update(f"{contiguous.dtype}{contiguous.shape}".encode())
         digest.update(contiguous.tobytes())
     return digest.hexdigest()
+
+
+def fit_settings(config: TrainConfig) -> dict[str, Any]:
+    """The configuration's values of :data:`FIT_FIELDS`: what the policy and its fit depend
+    on besides θ0 and the demonstrations."""
+    return {name: getattr(config, name) for name in FIT_FIELDS}
 
 
 def fits_first(jobs: Sequence[Job]) -> list[Job]:
@@ -80,10 +85,10 @@ def fits_first(jobs: Sequence[Job]) -> list[Job]:
     """
     makers: list[Job] = []
     rest: list[Job] = []
-    seen: set[tuple[object, ...]] = set()
+    seen: set[tuple[tuple[int, ...], str]] = set()
     for job in jobs:
         config = job.config
-        group = (config.seeds, *(json.dumps(getattr(config, f), default=list) for f in FIT_FIELDS))
+        group = (config.seeds, json.dumps(fit_settings(config), sort_keys=True, default=list))
         if config.bc_warm_start and group not in seen:
             seen.add(group)
             makers.append(job)

@@ -66,8 +66,7 @@ def tuning_jobs(
         key = catalog.entry_key(entry)
         if keys is not None and key not in keys:
             continue
-        after = catalog.TUNED_AFTER.get(name, {}).get(key)
-        if after is not None and "chosen" not in earlier.get(after.source, {}):
+        if catalog.missing_source(name, key, earlier):
             continue  # it waits for its source's winner
         inherited = catalog.inherited_values(name, key, earlier)
         before = [c["overrides"] for c in earlier.get(key, {}).get("candidates", [])]
@@ -161,11 +160,11 @@ def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
 def _check_sources(name: str, keys: list[str], entries: dict[str, dict[str, Any]]) -> None:
     """Every :data:`catalog.TUNED_AFTER` entry of ``keys`` needs its source's winner."""
     for key in keys:
-        after = catalog.TUNED_AFTER.get(name, {}).get(key)
-        if after is not None and "chosen" not in entries.get(after.source, {}):
+        source = catalog.missing_source(name, key, entries)
+        if source:
             raise HtspgError(
-                f"{key} is tuned at the winner of {after.source}, which has none stored: run "
-                f"htspg tune {name} --entry {after.source} first"
+                f"{key} is tuned at the winner of {source}, which has none stored: run "
+                f"htspg tune {name} --entry {source} first"
             )
 
 
