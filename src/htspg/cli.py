@@ -176,20 +176,20 @@ def _add_reproduce(sub: Any) -> None:
     r.add_argument(
         "figure",
         help="headline, parametrization, sparse-1d, pendulum-long, hopper, hopper-snapshots, "
-        "hopper-heavy-tailed, peers-heavy-tailed (needs htspg[sb3]), beyond-paper (needs "
-        "htspg[sb3] and, for its rl-zoo3 rows, htspg[zoo]) or all (parametrization and "
+        "hopper-long, hopper-heavy-tailed, peers-heavy-tailed (needs htspg[sb3]), beyond-paper "
+        "(needs htspg[sb3] and, for its rl-zoo3 rows, htspg[zoo]) or all (parametrization and "
         "sparse-1d)",
     )
     r.add_argument(
         "--seeds",
         help="a number of seeds (0..N-1) or a list like 0-9 (default 10; with --quick, "
-        "beyond-paper, hopper and hopper-snapshots: 3)",
+        "beyond-paper: 3; hopper, hopper-long and hopper-snapshots: 2)",
     )
     r.add_argument(
         "--quick",
         action="store_true",
-        help="a quarter of the step budget (hopper, hopper-heavy-tailed and peers-heavy-tailed: "
-        "a tenth; "
+        help="a quarter of the step budget (hopper, hopper-long, hopper-heavy-tailed and "
+        "peers-heavy-tailed: a tenth; "
         "pendulum-long: a fortieth; beyond-paper: a twentieth; hopper-snapshots: 40 iterations)",
     )
     r.add_argument(

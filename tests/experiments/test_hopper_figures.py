@@ -415,3 +415,26 @@ def test_extreme_seeds_rank_by_sparse_return_then_steps_survived(tmp_path: Path)
             write_json(folder / "summary.json", summary)
     picked = hopper_report.extreme_seeds(tmp_path)
     assert picked == {"best (seed 1)": tmp_path / "seed_1", "worst (seed 0)": tmp_path / "seed_0"}
+
+
+def test_long_figure_runs_hoppers_algorithm_1_and_logo_at_three_million_steps() -> None:
+    """`hopper-long`: `hopper`'s Algorithm 1 of each family and its LOGO, with `hopper`'s
+    tuned values, at 3·10⁶ steps a seed and an evaluation every 10⁵ steps."""
+    fig = catalog.figure("hopper-long")
+    hopper = {catalog.entry_key(e): e for e in catalog.figure("hopper").entries}
+    assert [catalog.entry_key(e) for e in fig.entries] == [
+        "hopper/htspg-cauchy-alg1",
+        "hopper/htspg-gaussian-alg1",
+        "hopper/logo-gaussian",
+    ]
+    budget = ("max_env_steps", "eval_every_steps")
+    for entry in fig.entries:
+        assert entry.overrides["max_env_steps"] == 3_000_000
+        assert entry.overrides["eval_every_steps"] == 100_000
+        same = hopper[catalog.entry_key(entry)]
+        assert {k: v for k, v in entry.overrides.items() if k not in budget} == {
+            k: v for k, v in same.overrides.items() if k not in budget
+        }
+    keys = {catalog.entry_key(e) for e in fig.entries}
+    assert fig.comparisons and all(set(pair) <= keys for pair in fig.comparisons)
+    assert catalog.tuned_source("hopper-long") == "hopper"

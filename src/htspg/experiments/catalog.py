@@ -29,11 +29,18 @@ FIGURE_QUICK_FACTORS = {"peers-heavy-tailed": 0.1, "pendulum-long": 0.025, "beyo
 #: ``hopper``: half too, where LOGO has begun to succeed; with its tuning and the snapshots
 #: over the 3 hours of 2 cores issue 11 asks for — MuJoCo alone needs ≈ 3.1 — as measured in
 #: docs/results.md, "Wall time on this machine")
-FIGURE_BUDGET_FACTORS = {"pendulum-long": 10.0, "hopper-heavy-tailed": 0.5, "hopper": 0.5}
+#: ``hopper-long``: three times Hopper's 10⁶ steps, a tenth of LOGO's own 3·10⁷
+FIGURE_BUDGET_FACTORS = {
+    "pendulum-long": 10.0,
+    "hopper-heavy-tailed": 0.5,
+    "hopper": 0.5,
+    "hopper-long": 3.0,
+}
 #: figures whose evaluations per run differ from the usual 40 (a Hopper evaluation plays up
 #: to 1000-step episodes in both modes: in ``hopper``'s 80 runs 40 would cost more than the
-#: training of an entry)
-FIGURE_EVALUATIONS = {"hopper-heavy-tailed": 20, "hopper": 10}
+#: training of an entry;
+#: ``hopper-long``: one every 10⁵ steps)
+FIGURE_EVALUATIONS = {"hopper-heavy-tailed": 20, "hopper": 10, "hopper-long": 30}
 #: figures tuned with another fraction of their step budget than their ``--quick`` version's
 #: (``hopper-heavy-tailed``: half, three candidates; LOGO's success starts after about
 #: 4·10⁵ steps, so a tenth would score every candidate at zero)
@@ -51,7 +58,11 @@ TUNING_EVALUATIONS = 4
 TUNING_SCORES = {"hopper": ("final_mean_return", "final_success_rate")}
 DEFAULT_TUNING_SCORE = ("final_success_rate", "final_mean_return")
 #: figures that take the tuned values of another figure (the same entries at another budget)
-TUNED_FROM = {"pendulum-long": "sparse-1d", "hopper-snapshots": "hopper"}
+TUNED_FROM = {
+    "pendulum-long": "sparse-1d",
+    "hopper-snapshots": "hopper",
+    "hopper-long": "hopper",
+}
 #: the SB3 PPO policies of ``peers-heavy-tailed``: SB3's own Gaussian, and two htspg families
 PPO_FAMILIES = {
     "gaussian": "PPO (SB3, Gaussian)",
@@ -505,6 +516,24 @@ def snapshot_overrides(quick: bool) -> dict[str, Any]:
     return {"iterations": iterations, "eval_every": iterations // 20}
 
 
+#: ``hopper-long``'s comparisons: the two families' Algorithm 1 against each other and each
+#: against LOGO
+HOPPER_LONG_PAIRS = (
+    HOPPER_FAMILY_PAIR,
+    *(
+        (_hopper_key(family, HOPPER_ALGORITHM_1), "hopper/logo-gaussian")
+        for family in HOPPER_FAMILIES
+    ),
+)
+
+
+def _hopper_long_entries() -> list[Entry]:
+    """``hopper``'s Algorithm 1 of each family and its LOGO (Gaussian): the same entries and
+    tuned values, at :data:`FIGURE_BUDGET_FACTORS` ``hopper-long``'s budget."""
+    logo = Entry("hopper", "logo", "gaussian", dict(HOPPER_LOGO), "LOGO (Gaussian)")
+    return [*_snapshot_entries(), logo]
+
+
 def _hopper_figures() -> dict[str, Figure]:
     """The Sparse Hopper figures (run by name, not by ``reproduce all``)."""
     return {
@@ -525,6 +554,15 @@ def _hopper_figures() -> dict[str, Figure]:
             "iteration 400",
             tuple(_snapshot_entries()),
             comparisons=(HOPPER_FAMILY_PAIR,),
+            quick_seeds=HOPPER_QUICK_SEEDS,
+        ),
+        "hopper-long": Figure(
+            "hopper-long",
+            "Sparse Hopper at a tenth of LOGO's budget: HT-SPG's Algorithm 1 (Cauchy and "
+            "Gaussian, converged BC warm start + guidance, each family's tuned σ and η) and "
+            "LOGO (Gaussian) with the same demonstrations, 3·10⁶ steps a seed",
+            tuple(_hopper_long_entries()),
+            comparisons=HOPPER_LONG_PAIRS,
             quick_seeds=HOPPER_QUICK_SEEDS,
         ),
         "hopper-heavy-tailed": Figure(
