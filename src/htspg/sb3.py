@@ -46,8 +46,11 @@ random draws, same losses.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
+import numpy as np
 import torch
 from gymnasium import spaces
 from torch import Tensor, nn
@@ -55,6 +58,7 @@ from torch.distributions import Distribution as TorchDistribution
 from torch.distributions import StudentT
 from torch.nn.functional import softplus
 
+from htspg.colored_noise import DEFAULT_SEQ_LEN, ColoredNoise, check_color, gaussian_copula
 from htspg.distributions import Family, make_family
 from htspg.errors import HtspgError
 
@@ -64,6 +68,7 @@ class MissingExtraError(HtspgError, ImportError):
 
 
 try:
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.distributions import (
         DiagGaussianDistribution,
         Distribution,
@@ -88,6 +93,154 @@ except ImportError as exc:
     ) from exc
 
 
+#: ``location [batch, action_dim] -> ε`` of the same shape, dtype and device
+NoiseSource = Callable[[Tensor], Tensor]
+
+
+class ColoredExploration(nn.Module):
+    """The coloured exploration noise of a policy: :class:`htspg.colored_noise.ColoredNoise`
+    through the family's Gaussian copula, one sequence per environment.
+
+    The process is made at the first action with as many sequences as the batch has rows (the
+    number of environments); a batch of another size starts a new process of that size. Its
+    state is the module's extra state, so it travels in the policy's ``state_dict`` and SB3's
+    ``save``/``load`` continue the same sequences.
+
+    Args:
+        beta: the exponent β > 0 of the power spectrum.
+        family: the policy family; each step's ``ε`` has its standard distribution.
+        action_dim: the action dimensions.
+        seq_len: the length of one block of the process (the task's episode length).
+        seed: the root of every process this module makes.
+    """
+
+    def __init__(
+        self, beta: float, family: Family, action_dim: int, seq_len: int, seed: int
+    ) -> None:
+        super().__init__()
+        self.beta, self.action_dim, self.seq_len, self.seed = beta, action_dim, seq_len, seed
+        self.marginal = family.scipy()
+        self.process: ColoredNoise | None = None
+        self.generation = 0  # processes made so far: each is seeded (seed, generation)
+
+    def _new_process(self, n_envs: int, seed: int | np.random.SeedSequence) -> ColoredNoise:
+        return ColoredNoise(self.beta, n_envs, self.action_dim, self.seq_len, seed)
+
+    def noise(self, location: Tensor) -> Tensor:
+        """The next ``ε`` of every environment's sequence, shaped and typed as ``location``."""
+        n_envs = location.shape[0]
+        if self.process is None or self.process.n_envs != n_envs:
+            seed = np.random.SeedSequence(self.seed, spawn_key=(self.generation,))
+            self.process = self._new_process(n_envs, seed)
+            self.generation += 1
+        eps = gaussian_copula(self.process.sample(), self.marginal)
+        return torch.as_tensor(eps, dtype=location.dtype, device=location.device)
+
+    def restart(self, env_indices: Any = None) -> None:
+        """New sequences for the environments ``env_indices`` (all if ``None``), e.g. those
+        that just started an episode."""
+        if self.process is not None:
+            self.process.reset(env_indices)
+
+    def restart_where(self, episode_start: Any) -> None:
+        """New sequences where the boolean mask ``episode_start`` (one entry per environment)
+        is true; a mask of another length than the process is left to :meth:`noise`, which
+        starts a process of the new size."""
+        mask = np.asarray(episode_start, dtype=bool).ravel()
+        if self.process is not None and len(mask) == self.process.n_envs:
+            self.process.reset(np.flatnonzero(mask))
+
+    @contextmanager
+    def fresh(self, n_envs: int, seed: int) -> Iterator[None]:
+        """Inside the block, act from a new process of ``n_envs`` sequences seeded by
+        ``seed``; afterwards the previous process continues as if nothing had happened."""
+        saved = (self.process, self.generation)
+        self.process = self._new_process(n_envs, seed)
+        try:
+            yield
+        finally:
+            self.process, self.generation = saved
+
+    def get_extra_state(self) -> dict[str, Any]:
+        """The process's state (``None`` before the first action) and how many were made."""
+        return {
+            "generation": self.generation,
+            "process": None if self.process is None else self.process.state(),
+        }
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:
+        """Continue the process saved by :meth:`get_extra_state`."""
+        self.generation = int(state["generation"])
+        saved = state["process"]
+        self.process = None if saved is None else ColoredNoise.from_state(saved)
+
+
+def _exploration(
+    noise_color: float,
+    family: Family,
+    action_dim: int,
+    noise_seq_len: int,
+    noise_seed: int | None,
+    owner: str,
+) -> ColoredExploration | None:
+    """The coloured noise of a policy, or ``None`` for white noise (β = 0: the family's own
+    i.i.d. draws, untouched)."""
+    beta = check_color(noise_color, f"{owner}: noise_color")
+    if beta == 0:
+        return None
+    if noise_seed is None:
+        raise HtspgError(f"{owner}: coloured noise needs a noise_seed")
+    return ColoredExploration(beta, family, action_dim, noise_seq_len, int(noise_seed))
+
+
+def _noise_seed(noise_color: float, noise_seed: int | None) -> int | None:
+    """``noise_seed``, or for coloured noise without one the seed of torch's default generator
+    (which SB3 sets to the algorithm's ``seed`` before it builds the policy; reading it draws
+    nothing, so the networks are initialized as without colour)."""
+    if noise_seed is None and check_color(noise_color) > 0:
+        return int(torch.initial_seed())
+    return None if noise_seed is None else int(noise_seed)
+
+
+def _check_seq_len(noise_seq_len: int, owner: str) -> int:
+    if isinstance(noise_seq_len, bool) or not (
+        isinstance(noise_seq_len, int | np.integer) and noise_seq_len >= 2
+    ):
+        raise HtspgError(
+            f"{owner}: noise_seq_len={noise_seq_len!r} must be an integer >= 2 (the task's "
+            "episode length)"
+        )
+    return int(noise_seq_len)
+
+
+class ColoredNoiseCallback(BaseCallback):
+    """Restarts the coloured noise of an environment when it starts an episode.
+
+    ``model.learn(n, callback=ColoredNoiseCallback())`` with a policy whose ``noise_color``
+    is above 0: after every step of the vectorized environment, the environments whose
+    episode ended (SB3's ``dones``, which auto-resets them) get new sequences, so each episode
+    starts its own; at the start of a fresh ``learn`` (which resets every environment) all
+    sequences restart. With white noise it does nothing.
+    """
+
+    def _policy(self) -> Any:
+        policy = self.model.policy
+        if not hasattr(policy, "restart_noise"):
+            raise HtspgError(
+                f"ColoredNoiseCallback restarts the noise of htspg's HeavyTailedPolicy and "
+                f"HeavyTailedSACPolicy, not of {type(policy).__name__}: leave the callback out"
+            )
+        return policy
+
+    def _on_training_start(self) -> None:
+        if self.model._num_timesteps_at_start == 0:  # learn() has just reset every env
+            self._policy().restart_noise()
+
+    def _on_step(self) -> bool:
+        self._policy().restart_noise(np.flatnonzero(self.locals["dones"]))
+        return True
+
+
 class HeavyTailedDistribution(Distribution):
     """SB3's :class:`~stable_baselines3.common.distributions.Distribution` over an htspg family.
 
@@ -105,6 +258,19 @@ class HeavyTailedDistribution(Distribution):
         super().__init__()
         self.action_dim = action_dim
         self.family = family
+        #: where :meth:`sample` takes its standard noise ``ε`` while a policy acts with
+        #: coloured noise (:meth:`drawing_from`); ``None``: the family's own i.i.d. draws
+        self.noise_source: NoiseSource | None = None
+
+    @contextmanager
+    def drawing_from(self, source: NoiseSource | None) -> Iterator[None]:
+        """Inside the block, :meth:`sample` takes ``ε = source(location)`` (``[batch,
+        action_dim]``, the family's standard marginal) instead of drawing it i.i.d."""
+        previous, self.noise_source = self.noise_source, source
+        try:
+            yield
+        finally:
+            self.noise_source = previous
 
     def proba_distribution_net(
         self, latent_dim: int, log_std_init: float = 0.0
@@ -121,8 +287,8 @@ class HeavyTailedDistribution(Distribution):
     def proba_distribution(self, mean_actions: Tensor, log_std: Tensor) -> HeavyTailedDistribution:
         """Set the location ``mean_actions`` ``[batch, action_dim]`` and scale ``exp(log_std)``."""
         self.location = mean_actions
-        scale = mean_actions.new_ones(mean_actions.shape) * log_std.exp()
-        self.distribution = self.family.distribution(mean_actions, scale)
+        self.scale = mean_actions.new_ones(mean_actions.shape) * log_std.exp()
+        self.distribution = self.family.distribution(mean_actions, self.scale)
         return self
 
     def log_prob(self, actions: Tensor) -> Tensor:
@@ -139,7 +305,10 @@ class HeavyTailedDistribution(Distribution):
         return sum_independent_dims(self.distribution.entropy())
 
     def sample(self) -> Tensor:
-        """An unclipped action ``μ + σ ε`` (reparameterized where the family allows it)."""
+        """An unclipped action ``μ + σ ε`` (reparameterized where the family allows it; ``ε``
+        from the noise source while one is set)."""
+        if self.noise_source is not None:
+            return self.location + self.noise_source(self.location) * self.scale
         if self.distribution.has_rsample:
             return self.distribution.rsample()
         return self.distribution.sample()
@@ -175,10 +344,18 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         lr_schedule: the learning-rate schedule (given by the algorithm).
         family: a registered family name (:func:`htspg.distributions.family_names`).
         family_kwargs: the family's shape parameters, e.g. ``{"nu": 2.0}`` for ``student-t``.
+        noise_color: the exploration noise's colour β ≥ 0: 0 white (i.i.d., the family's
+            own draws), 1 pink, 2 red. Above 0, each environment's ``ε`` follows its own
+            Gaussian 1/f^β sequence mapped to the family's marginal (:class:`ColoredExploration`;
+            train with ``callback=ColoredNoiseCallback()`` so that episodes restart it).
+        noise_seq_len: the length of one block of the coloured process (the task's episode
+            length).
+        noise_seed: the coloured process's seed (default: the algorithm's ``seed``).
         **kwargs: passed to ``ActorCriticPolicy``.
     """
 
     action_dist: HeavyTailedDistribution  # type: ignore[assignment]
+    colour: ColoredExploration | None
 
     def __init__(
         self,
@@ -188,11 +365,17 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         *args: Any,
         family: str = "cauchy",
         family_kwargs: dict[str, float] | None = None,
+        noise_color: float = 0.0,
+        noise_seq_len: int = DEFAULT_SEQ_LEN,
+        noise_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
         check_spaces("HeavyTailedPolicy", observation_space, action_space, kwargs)
         # Set before ActorCriticPolicy.__init__, which calls _build.
         self.family = make_family(family, **{k: float(v) for k, v in (family_kwargs or {}).items()})
+        self.noise_color = check_color(noise_color, "HeavyTailedPolicy: noise_color")
+        self.noise_seq_len = _check_seq_len(noise_seq_len, "HeavyTailedPolicy")
+        self.noise_seed = _noise_seed(self.noise_color, noise_seed)
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -200,14 +383,63 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         # location head and a log-scale vector at log_std_init, which is exactly
         # HeavyTailedDistribution's parameterization; the family then replaces the Gaussian.
         super()._build(lr_schedule)
-        self.action_dist = HeavyTailedDistribution(get_action_dim(self.action_space), self.family)
+        action_dim = get_action_dim(self.action_space)
+        self.action_dist = HeavyTailedDistribution(action_dim, self.family)
+        self.colour = _exploration(
+            self.noise_color,
+            self.family,
+            action_dim,
+            self.noise_seq_len,
+            self.noise_seed,
+            "HeavyTailedPolicy",
+        )
 
     def _get_action_dist_from_latent(self, latent_pi: Tensor) -> HeavyTailedDistribution:
         return self.action_dist.proba_distribution(self.action_net(latent_pi), self.log_std)
 
+    def _acting(self, deterministic: bool) -> Any:
+        # the coloured noise serves the actions taken in an environment (rollouts, predict);
+        # the log-probabilities and entropies of training are the marginal's, unchanged
+        source = None if deterministic or self.colour is None else self.colour.noise
+        return self.action_dist.drawing_from(source)
+
+    def forward(self, obs: Tensor, deterministic: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+        """SB3's rollout step (action, value, log-probability), the action's noise coloured
+        when ``noise_color`` > 0; the log-probability is the marginal density at the action."""
+        with self._acting(deterministic):
+            return super().forward(obs, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> Tensor:
+        with self._acting(deterministic):
+            return super()._predict(observation, deterministic)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[Any, Any]:
+        """SB3's ``predict``; with coloured noise, the environments flagged in
+        ``episode_start`` (as SB3's ``evaluate_policy`` passes it) start new sequences."""
+        if self.colour is not None and episode_start is not None and not deterministic:
+            self.colour.restart_where(episode_start)
+        return super().predict(observation, state, episode_start, deterministic)
+
+    def restart_noise(self, env_indices: Any = None) -> None:
+        """New coloured sequences for ``env_indices`` (all if ``None``); white noise: nothing."""
+        if self.colour is not None:
+            self.colour.restart(env_indices)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(family=self.family.name, family_kwargs=dict(self.family.params))
+        data.update(
+            family=self.family.name,
+            family_kwargs=dict(self.family.params),
+            noise_color=self.noise_color,
+            noise_seq_len=self.noise_seq_len,
+            noise_seed=self.noise_seed,
+        )
         return data
 
 
@@ -354,10 +586,14 @@ class SquashedHeavyTailedDistribution(HeavyTailedDistribution):
         return None
 
     def sample(self) -> Tensor:
-        """A reparameterized ``tanh(μ + σ ε)``; ``u = μ + σ ε`` is kept in ``pre_tanh``."""
-        zeros = torch.zeros_like(self.location)
-        standard = self._family(zeros, torch.ones_like(self.location))
-        noise = standard.rsample() if standard.has_rsample else standard.sample()
+        """A reparameterized ``tanh(μ + σ ε)``; ``u = μ + σ ε`` is kept in ``pre_tanh`` (``ε``
+        from the noise source while one is set)."""
+        if self.noise_source is not None:
+            noise = self.noise_source(self.location)
+        else:
+            zeros = torch.zeros_like(self.location)
+            standard = self._family(zeros, torch.ones_like(self.location))
+            noise = standard.rsample() if standard.has_rsample else standard.sample()
         noise = noise.clamp(-NOISE_BOUND, NOISE_BOUND)
         # the order of torch's Normal.rsample, so that the gaussian family is SB3's bit for bit
         self.pre_tanh = self.location + noise * self.scale
@@ -402,14 +638,26 @@ def _family_from_kwargs(
     return resolved
 
 
-def _squashed_family(family: Family, learn_nu: bool, squash_epsilon: float) -> dict[str, Any]:
-    """The keywords that rebuild a squashed family's actor or policy (saved with a model)."""
+def _squashed_family(
+    family: Family, learn_nu: bool, squash_epsilon: float, colour: dict[str, Any]
+) -> dict[str, Any]:
+    """The keywords that rebuild a squashed family's actor or policy (saved with a model);
+    ``colour`` holds ``noise_color``, ``noise_seq_len`` and ``noise_seed``."""
     return {
         "family": family.name,
         "family_kwargs": dict(family.params),
         "learn_nu": learn_nu,
         "squash_epsilon": squash_epsilon,
+        **colour,
     }
+
+
+def _check_colour_and_nu(noise_color: float, learn_nu: bool, owner: str) -> None:
+    if learn_nu and check_color(noise_color, f"{owner}: noise_color") > 0:
+        raise HtspgError(
+            f"{owner}: learn_nu=True draws white noise (its ν is learned through the sampler); "
+            "use noise_color=0, or a fixed nu with coloured noise"
+        )
 
 
 _GSDE_MESSAGE = (
@@ -432,10 +680,14 @@ class HeavyTailedActor(Actor):
         family_kwargs: its shape parameters (the initial ``ν`` with ``learn_nu``).
         learn_nu: learn the Student-t degrees of freedom.
         squash_epsilon: ``ε_sq`` of :class:`SquashedHeavyTailedDistribution`.
+        noise_color: the colour β ≥ 0 of the noise of the actions it takes (0: white).
+        noise_seq_len: the length of one block of the coloured process.
+        noise_seed: the coloured process's seed (needed when ``noise_color`` > 0).
         **kwargs: SB3's ``Actor`` arguments (``use_sde=True`` is refused).
     """
 
     action_dist: SquashedHeavyTailedDistribution  # type: ignore[assignment]
+    colour: ColoredExploration | None
 
     def __init__(
         self,
@@ -444,11 +696,15 @@ class HeavyTailedActor(Actor):
         family_kwargs: dict[str, float] | None = None,
         learn_nu: bool = False,
         squash_epsilon: float = 1e-6,
+        noise_color: float = 0.0,
+        noise_seq_len: int = DEFAULT_SEQ_LEN,
+        noise_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
         if kwargs.get("use_sde"):
             raise HtspgError(_GSDE_MESSAGE.format("HeavyTailedActor"))
         resolved = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedActor")
+        _check_colour_and_nu(noise_color, learn_nu, "HeavyTailedActor")
         super().__init__(*args, **kwargs)
         self.family = resolved
         self.learn_nu = bool(learn_nu)
@@ -456,6 +712,15 @@ class HeavyTailedActor(Actor):
         self.action_dist = SquashedHeavyTailedDistribution(action_dim, resolved, squash_epsilon)
         if self.learn_nu:
             self.log_nu = nn.Parameter(torch.full((action_dim,), math.log(resolved.params["nu"])))
+        seq_len = _check_seq_len(noise_seq_len, "HeavyTailedActor")
+        self.colour = _exploration(
+            noise_color, resolved, action_dim, seq_len, noise_seed, "HeavyTailedActor"
+        )
+        self.colour_settings = {
+            "noise_color": check_color(noise_color),
+            "noise_seq_len": seq_len,
+            "noise_seed": noise_seed,
+        }
 
     @property
     def nu(self) -> Tensor | None:
@@ -471,9 +736,29 @@ class HeavyTailedActor(Actor):
             kwargs = {**kwargs, "nu": self.nu}
         return mean_actions, log_std, kwargs
 
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> Tensor:
+        """SB3's acting step ``tanh(μ + σ ε)``, ``ε`` coloured when ``noise_color`` > 0.
+
+        Training (``action_log_prob``, the actor and critic losses) keeps drawing i.i.d.
+        ``ε`` from the marginal: the coloured process serves only the actions taken in an
+        environment.
+        """
+        source = None if deterministic or self.colour is None else self.colour.noise
+        with self.action_dist.drawing_from(source):
+            return super().forward(obs, deterministic)
+
+    def restart_noise(self, env_indices: Any = None) -> None:
+        """New coloured sequences for ``env_indices`` (all if ``None``); white noise: nothing."""
+        if self.colour is not None:
+            self.colour.restart(env_indices)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(_squashed_family(self.family, self.learn_nu, self.action_dist.epsilon))
+        data.update(
+            _squashed_family(
+                self.family, self.learn_nu, self.action_dist.epsilon, self.colour_settings
+            )
+        )
         return data
 
 
@@ -496,6 +781,13 @@ class HeavyTailedSACPolicy(SACPolicy):
         learn_nu: learn the Student-t ``ν`` (starting at ``family_kwargs["nu"]``, default 2).
         squash_epsilon: the ``ε`` in SB3's squashing correction ``log(1 - a² + ε)``; ``0`` for
             the exact correction.
+        noise_color: the exploration noise's colour β ≥ 0: 0 white (i.i.d.), 1 pink, 2 red.
+            Above 0, each environment's ``ε`` follows its own Gaussian 1/f^β sequence mapped to
+            the family's marginal (:class:`ColoredExploration`; train with
+            ``callback=ColoredNoiseCallback()`` so that episodes restart it).
+        noise_seq_len: the length of one block of the coloured process (the task's episode
+            length).
+        noise_seed: the coloured process's seed (default: the algorithm's ``seed``).
         **kwargs: passed to ``SACPolicy``.
     """
 
@@ -511,6 +803,9 @@ class HeavyTailedSACPolicy(SACPolicy):
         squash_epsilon: float = 1e-6,
         family: str = "cauchy",
         family_kwargs: dict[str, float] | None = None,
+        noise_color: float = 0.0,
+        noise_seq_len: int = DEFAULT_SEQ_LEN,
+        noise_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
         check_spaces("HeavyTailedSACPolicy", observation_space, action_space, kwargs)
@@ -520,26 +815,58 @@ class HeavyTailedSACPolicy(SACPolicy):
         self.family = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedSACPolicy")
         self.learn_nu = bool(learn_nu)
         self.squash_epsilon = float(squash_epsilon)
+        color = check_color(noise_color, "HeavyTailedSACPolicy: noise_color")
+        _check_colour_and_nu(color, learn_nu, "HeavyTailedSACPolicy")
+        self.colour_settings = {
+            "noise_color": color,
+            "noise_seq_len": _check_seq_len(noise_seq_len, "HeavyTailedSACPolicy"),
+            "noise_seed": _noise_seed(color, noise_seed),
+        }
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _settings(self) -> dict[str, Any]:
+        return _squashed_family(
+            self.family, self.learn_nu, self.squash_epsilon, self.colour_settings
+        )
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
         """SB3's actor construction, with :class:`HeavyTailedActor` as the class."""
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        settings = _squashed_family(self.family, self.learn_nu, self.squash_epsilon)
-        return HeavyTailedActor(**actor_kwargs, **settings).to(self.device)
+        return HeavyTailedActor(**actor_kwargs, **self._settings()).to(self.device)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[Any, Any]:
+        """SB3's ``predict``; with coloured noise, the environments flagged in
+        ``episode_start`` (as SB3's ``evaluate_policy`` passes it) start new sequences."""
+        colour = self.actor.colour
+        if colour is not None and episode_start is not None and not deterministic:
+            colour.restart_where(episode_start)
+        return super().predict(observation, state, episode_start, deterministic)
+
+    def restart_noise(self, env_indices: Any = None) -> None:
+        """New coloured sequences for ``env_indices`` (all if ``None``); white noise: nothing."""
+        self.actor.restart_noise(env_indices)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(_squashed_family(self.family, self.learn_nu, self.squash_epsilon))
+        data.update(self._settings())
         return data
 
 
 __all__ = [
+    "DEFAULT_SEQ_LEN",
     "LOG_STD_MAX",
     "LOG_STD_MIN",
     "NOISE_BOUND",
     "NU_MAX",
     "NU_MIN",
+    "ColoredExploration",
+    "ColoredNoiseCallback",
     "HeavyTailedActor",
     "HeavyTailedDistribution",
     "HeavyTailedPolicy",
