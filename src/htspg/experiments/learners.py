@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 from htspg.algorithms import ALGORITHMS
+from htspg.colored_noise import check_color
 from htspg.errors import HtspgError, choice_error
 from htspg.params import check_layers
 
@@ -28,13 +29,24 @@ class SB3PPO:
     zoo: bool = False
     """train with rl-zoo3's tuned hyperparameters for the task's Gymnasium id, read from
     rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only)"""
+    noise_color: float = 0.0
+    """colour β of the exploration noise (0 white, 1 pink, 2 red): each environment's noise
+    a Gaussian 1/f^β sequence through the family's marginal, restarted at episode starts
+    (htspg.sb3.HeavyTailedPolicy, any family)"""
+    use_sde: bool = False
+    """SB3's gSDE (use_sde=True with SB3's other defaults; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-ppo"
 
+    def __post_init__(self) -> None:
+        self.noise_color = check_color(self.noise_color)
+
     def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy."""
+        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy; one
+        kind of exploration noise at a time."""
         _check_budget(config)
         _check_zoo(self.zoo, config)
+        _check_exploration(self, config)
 
 
 @dataclass
@@ -51,16 +63,28 @@ class SB3SAC:
     """train with rl-zoo3's tuned hyperparameters for the task's Gymnasium id, read from
     rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only; its
     net_arch replaces this one)"""
+    noise_color: float = 0.0
+    """colour β of the exploration noise (0 white, 1 pink, 2 red): each environment's noise
+    a Gaussian 1/f^β sequence through the family's marginal, restarted at episode starts
+    (htspg.sb3.HeavyTailedSACPolicy, any family)"""
+    use_sde: bool = False
+    """SB3's gSDE (use_sde=True with SB3's other defaults; the Gaussian policy only)"""
+    pink_noise: bool = False
+    """pink-noise-rl's PinkNoiseDist as its README installs it in SB3's SAC, unmodified (needs
+    htspg[pink]; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-sac"
 
     def __post_init__(self) -> None:
         check_layers("net_arch", self.net_arch)
+        self.noise_color = check_color(self.noise_color)
 
     def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy."""
+        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy; one
+        kind of exploration noise at a time."""
         _check_budget(config)
         _check_zoo(self.zoo, config)
+        _check_exploration(self, config)
 
 
 def _check_zoo(zoo: bool, config: TrainConfig) -> None:
@@ -68,6 +92,31 @@ def _check_zoo(zoo: bool, config: TrainConfig) -> None:
         raise HtspgError(
             f"zoo: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy, not "
             f"{config.policy}; use --policy gaussian"
+        )
+
+
+def _check_exploration(learner: SB3PPO | SB3SAC, config: TrainConfig) -> None:
+    """Coloured noise, gSDE, pink-noise-rl and rl-zoo3's settings exclude one another, and
+    gSDE and pink-noise-rl are Gaussian."""
+    chosen = [
+        name
+        for name, on in (
+            ("noise_color", learner.noise_color > 0),
+            ("use_sde", learner.use_sde),
+            ("pink_noise", getattr(learner, "pink_noise", False)),
+            ("zoo", learner.zoo),
+        )
+        if on
+    ]
+    if len(chosen) > 1:
+        raise HtspgError(
+            f"{config.algo}: {' and '.join(chosen)} are different exploration noises; "
+            "choose one of them"
+        )
+    if chosen and chosen[0] in ("use_sde", "pink_noise") and config.policy != "gaussian":
+        raise HtspgError(
+            f"{config.algo}: {chosen[0]} is a Gaussian exploration noise, not {config.policy}; "
+            "use --policy gaussian (noise_color colours every family)"
         )
 
 

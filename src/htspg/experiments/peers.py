@@ -41,7 +41,10 @@ step 0 (SB3 peers restart, they do not resume from a checkpoint).
 
 from __future__ import annotations
 
+import copy
 import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -109,6 +112,13 @@ def evaluate_model(
     (``VecNormalize``, as rl-zoo3's ``normalize: true``) sees them normalized by its training
     statistics. Results are shaped ``[1]`` (one seed), as
     :func:`~htspg.experiments.evaluation.evaluate` gives them.
+
+    A stochastic policy with coloured noise (``noise_color`` > 0) gives each episode its own
+    sequence, from a process of ``episodes`` sequences seeded like the torch generator
+    (finished episodes' rows are padded, so that a row stays one episode), and training's
+    process continues afterwards as if untouched. pink-noise-rl's ``PinkNoiseDist``, as
+    shipped, gives every episode the same value of its one sequence; afterwards its process
+    is put back where training left it.
     """
     normalizer = model.get_vec_normalize_env()
     state = task.initial_state(rng, episodes)
@@ -116,13 +126,22 @@ def evaluate_model(
     total_return = np.zeros(episodes)
     length = np.zeros(episodes)
     totals = {name: np.zeros(episodes) for name in task.event_reduce}
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(int(rng.integers(2**62)))
+    colour = None if deterministic else _colour(model)
+    with torch.random.fork_rng(devices=[]), _pink_kept(model), ExitStack() as stack:
+        seed = int(rng.integers(2**62))
+        torch.manual_seed(seed)
+        if colour is not None:
+            stack.enter_context(colour.fresh(episodes, seed))
         for _ in range(task.max_episode_steps):
             obs = task.observe(state).astype(np.float32)
             if normalizer is not None:
                 obs = normalizer.normalize_obs(obs)
-            action, _ = model.predict(obs, deterministic=deterministic)
+            if colour is not None:  # a row per episode, finished ones padded
+                rows = np.zeros((episodes, *obs.shape[1:]), np.float32)
+                rows[active] = obs
+                action = model.predict(rows, deterministic=deterministic)[0][active]
+            else:
+                action, _ = model.predict(obs, deterministic=deterministic)
             tr = task.step(state, np.asarray(action, np.float64).reshape(len(active), -1))
             total_return[active] += tr.reward
             length[active] += 1
@@ -147,6 +166,31 @@ def evaluate_model(
         events=events,
         episode_length=np.array([length.mean()]),
     )
+
+
+def _colour(model: Any) -> Any:
+    """The policy's coloured exploration (:class:`htspg.sb3.ColoredExploration`), if any."""
+    policy = model.policy
+    return getattr(getattr(policy, "actor", policy), "colour", None)
+
+
+def _pink_process_owner(model: Any) -> Any:
+    """The action distribution holding pink-noise-rl's process (its ``gen``), if any."""
+    dist = getattr(getattr(model.policy, "actor", None), "action_dist", None)
+    return dist if type(dist).__module__.startswith("pink.") else None
+
+
+@contextmanager
+def _pink_kept(model: Any) -> Iterator[None]:
+    """Restore pink-noise-rl's process (its distribution's ``gen``) on leaving: evaluating the
+    model does not move the noise its training draws."""
+    owner = _pink_process_owner(model)
+    saved = None if owner is None else copy.deepcopy(owner.gen)
+    try:
+        yield
+    finally:
+        if owner is not None:
+            owner.gen = saved
 
 
 def evaluate_modes(
@@ -278,6 +322,12 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
     (:mod:`htspg.experiments.zoo`). The environment is the task's Gymnasium face, or the
     Gymnasium environment the task names as ``train_env_id`` (``mcc``: Gymnasium's own
     ``MountainCarContinuous-v0``).
+
+    The exploration noise is white unless the learner asks otherwise: ``noise_color`` > 0
+    takes the htspg policy of the family (the Gaussian too) with that colour, one sequence a
+    block of the environment's episode length; ``use_sde`` is SB3's gSDE on its
+    ``MlpPolicy``; ``pink_noise`` (SAC) puts pink-noise-rl's ``PinkNoiseDist`` into SB3's SAC
+    as pink-noise-rl's README does, its generator seeded by the seed.
     """
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
@@ -288,7 +338,7 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
         return _zoo_model(sb3, config, env_id, seed)
     policy: Any = "MlpPolicy"
     kwargs: dict[str, Any] = {}
-    if config.policy != "gaussian":
+    if config.policy != "gaussian" or learner.noise_color > 0:
         from htspg.sb3 import HeavyTailedPolicy, HeavyTailedSACPolicy
 
         policy = HeavyTailedSACPolicy if config.algo == "sb3-sac" else HeavyTailedPolicy
@@ -296,15 +346,48 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
             "family": config.policy,
             "family_kwargs": dict(config.family_params),
         }
+        if learner.noise_color > 0:
+            kwargs["policy_kwargs"].update(
+                noise_color=learner.noise_color, noise_seq_len=episode_length(env_id)
+            )
+    if learner.use_sde:
+        kwargs["use_sde"] = True
     if config.algo == "sb3-sac":
         kwargs.setdefault("policy_kwargs", {})["net_arch"] = list(learner.net_arch)
         env = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed)
-        return sb3.SAC(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
+        model = sb3.SAC(policy, env, seed=seed, device="cpu", verbose=0, **kwargs)
+        if learner.pink_noise:
+            model.actor.action_dist = _pink_noise_dist(env_id, model, seed)
+        return model, env
     env = make_vec_env(lambda: gym.make(env_id), n_envs=PPO_ENVS, seed=seed)
     model = sb3.PPO(
         policy, env, n_steps=PPO_ROLLOUT // PPO_ENVS, seed=seed, device="cpu", verbose=0, **kwargs
     )
     return model, env
+
+
+def episode_length(env_id: str) -> int:
+    """The time limit of the Gymnasium environment ``env_id`` (the coloured noise's block
+    length, as pink-noise-rl advises), or :data:`htspg.colored_noise.DEFAULT_SEQ_LEN`."""
+    import gymnasium as gym
+
+    from htspg.colored_noise import DEFAULT_SEQ_LEN
+
+    return int(gym.spec(env_id).max_episode_steps or DEFAULT_SEQ_LEN)
+
+
+def _pink_noise_dist(env_id: str, model: Any, seed: int) -> Any:
+    """pink-noise-rl's ``PinkNoiseDist(seq_len, action_dim)`` as its README builds it for
+    SB3's SAC (the episode length, the action dimensions), with its ``rng`` argument seeded."""
+    try:
+        from pink import PinkNoiseDist
+    except ImportError as exc:
+        raise HtspgError(
+            "pink_noise needs pink-noise-rl: install htspg[pink] (pip install 'htspg[pink]')"
+        ) from exc
+    action_dim = int(model.action_space.shape[-1])
+    rng = np.random.default_rng(seed)
+    return PinkNoiseDist(episode_length(env_id), action_dim, rng=rng)
 
 
 def train_env_id(task: BatchedTask) -> str:
@@ -343,7 +426,14 @@ def _train_seed(
     periodic = {mode: generators[names[0]] for mode, names in MODE_STREAMS.items()}
     recorder = _Recorder(model, config, task, periodic, folder, bar, started)
     recorder.record(0)
-    model.learn(total_timesteps=config.max_env_steps, callback=recorder, progress_bar=False)
+    callback: Any = recorder
+    if _colour(model) is not None:  # each episode restarts its environment's sequence
+        from stable_baselines3.common.callbacks import CallbackList, ConvertCallback
+
+        from htspg.sb3 import ColoredNoiseCallback
+
+        callback = CallbackList([ColoredNoiseCallback(), ConvertCallback(recorder)])
+    model.learn(total_timesteps=config.max_env_steps, callback=callback, progress_bar=False)
     env.close()
     finals = {mode: generators[names[1]] for mode, names in MODE_STREAMS.items()}
     final = evaluate_modes(model, task, finals, config.final_eval_episodes)
@@ -404,6 +494,8 @@ def _write_config(
         source, entry = zoo_entry(config.algo, train_env_id(task))
         record["rl_zoo3"] = {"file": str(source), "entry": entry}
     record["normalized"] = model.get_vec_normalize_env() is not None
+    dist = getattr(getattr(model.policy, "actor", model.policy), "action_dist", None)
+    record["action_distribution"] = f"{type(dist).__module__}.{type(dist).__name__}"
     write_json(
         folder / "sb3.json",
         {
@@ -423,6 +515,7 @@ __all__ = [
     "PPO_ENVS",
     "SB3_CLASSES",
     "evaluate_model",
+    "episode_length",
     "evaluate_modes",
     "make_model",
     "require_sb3",
