@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -227,3 +231,29 @@ def test_callback_refuses_a_policy_without_coloured_noise() -> None:
     model = PPO("MlpPolicy", _envs(10), n_steps=8, batch_size=8, device="cpu")
     with pytest.raises(HtspgError, match="not of ActorCriticPolicy: leave the callback out"):
         model.learn(8, callback=ColoredNoiseCallback())
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "sb3.md"
+
+
+def test_docs_colour_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -> None:
+    """docs/sb3.md's coloured-noise example, run as written, prints the output the docs
+    quote: each environment's sequence is as old as its episode, and a loaded model
+    continues the same noise."""
+    text = DOCS.read_text()
+    start = text.index("\n## Coloured exploration noise") + 1
+    section = text[start : text.index("\n## ", start + 1)]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code, "the section has a python example"
+    output = re.search(r"```\n(.*?)```", section[code.end() :], re.S)
+    assert output, "the section quotes the example's output"
+    result = subprocess.run(
+        [sys.executable, "-c", code.group(1)],
+        cwd=tmp_path,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines() == output.group(1).strip().splitlines()

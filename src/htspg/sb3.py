@@ -188,9 +188,8 @@ def _exploration(
     beta = check_color(noise_color, f"{owner}: noise_color")
     if beta == 0:
         return None
-    if noise_seed is None:
-        raise HtspgError(f"{owner}: coloured noise needs a noise_seed")
-    return ColoredExploration(beta, family, action_dim, noise_seq_len, int(noise_seed))
+    seed = int(torch.initial_seed()) if noise_seed is None else int(noise_seed)
+    return ColoredExploration(beta, family, action_dim, noise_seq_len, seed)
 
 
 def _noise_seed(noise_color: float, noise_seed: int | None) -> int | None:
@@ -719,7 +718,7 @@ class HeavyTailedActor(Actor):
         self.colour_settings = {
             "noise_color": check_color(noise_color),
             "noise_seq_len": seq_len,
-            "noise_seed": noise_seed,
+            "noise_seed": None if self.colour is None else self.colour.seed,
         }
 
     @property

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,8 @@ from pink import PinkNoiseDist
 from htspg.envs import make_task
 from htspg.errors import HtspgError
 from htspg.experiments import peers
-from htspg.experiments.config import earlier_fingerprint, make_config
+from htspg.experiments.config import make_config
+from htspg.experiments.runfolder import write_config, written_by
 from htspg.experiments.training import train
 from htspg.sb3 import HeavyTailedPolicy, HeavyTailedSACPolicy
 
@@ -146,10 +148,51 @@ def test_exploration_options_are_checked(
         make_config("pmc", algo, policy, max_env_steps=8, **options)
 
 
-def test_runs_written_before_the_options_existed_still_match() -> None:
-    """A peer's config.json without the new fields reads as white noise, no gSDE, no pink."""
-    new = make_config("pmc", "sb3-sac", "cauchy", max_env_steps=8).fingerprint()
-    old = json.loads(json.dumps(new))
+def test_runs_written_before_the_options_existed_still_match(tmp_path: Path) -> None:
+    """A peer's config.json without the new fields reads as white noise, no gSDE, no pink:
+    the folder counts as written by today's white configuration."""
+    config = make_config("pmc", "sb3-sac", "cauchy", max_env_steps=8)
+    write_config(tmp_path, config, 0, make_task("pmc"), 1)
+    raw = json.loads((tmp_path / "config.json").read_text())
     for key in ("noise_color", "use_sde", "pink_noise"):
-        del old["algo_params"][key]
-    assert earlier_fingerprint(old, new) == json.loads(json.dumps(new))
+        del raw["algo_params"][key]
+    (tmp_path / "config.json").write_text(json.dumps(raw))
+    assert written_by(config, tmp_path)
+    assert not written_by(
+        replace(config, algo_params={**config.algo_params, "use_sde": True}), tmp_path
+    )
+
+
+def test_pink_noise_rl_as_shipped_shares_its_sequence_and_trains_on_it() -> None:
+    """What docs/sb3.md says of PinkNoiseDist, checked: every row of a batch gets the same
+    noise, and SAC's training draws from the process too (two values a gradient step, for
+    the actor loss and the critic target), so it moves three values per environment step."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import SAC
+
+    model = SAC(
+        "MlpPolicy",
+        gym.make("Pendulum-v1"),
+        policy_kwargs={"net_arch": [8]},
+        learning_starts=20,
+        batch_size=8,
+        seed=0,
+        device="cpu",
+    )
+    model.actor.action_dist = PinkNoiseDist(200, 1, rng=np.random.default_rng(0))
+    dist = model.actor.action_dist
+    with torch.no_grad():
+        model.actor(torch.zeros((4, 3)))
+    eps = (dist.gaussian_actions - dist.distribution.mean) / dist.distribution.stddev
+    assert torch.allclose(eps, eps[:1].expand_as(eps))
+    draws = [0]
+    sample = dist.gen.sample
+
+    def counted(T: int = 1) -> Any:
+        draws[0] += 1
+        return sample(T)
+
+    dist.gen.sample = counted
+    model.learn(50)
+    assert draws[0] == 3 * (50 - 20)

@@ -54,16 +54,12 @@ EARLIER_VALUES: dict[str, Any] = {
     "obs_norm": False,
 }
 #: the same for algorithm hyperparameters (JSON form), filled in where the run's algorithm
-#: has the field: HT-SPG's optimizer, guidance schedule and baseline, RPG's baseline, the
-#: SB3 peers' exploration noise (white, no gSDE, no pink-noise-rl)
+#: has the field: HT-SPG's optimizer, guidance schedule and baseline, RPG's baseline
 EARLIER_ALGO_VALUES: dict[str, Any] = {
     "optimizer": "sgd",
     "guidance_schedule": "logo",
     "baseline": False,
     "baseline_hidden": [64, 64],
-    "noise_color": 0.0,
-    "use_sde": False,
-    "pink_noise": False,
 }
 
 

@@ -10,7 +10,10 @@ heavy-tailed policies. A peer is an ordinary
 other family :class:`htspg.sb3.HeavyTailedPolicy` (same networks, same initial scale
 ``log_std_init = 0``); ``sb3-sac`` with ``gaussian`` is SB3's own SAC ``MlpPolicy``
 (tanh-squashed Gaussian), with any other family :class:`htspg.sb3.HeavyTailedSACPolicy` (the
-family squashed by tanh, SB3's SAC networks and log-scale head).
+family squashed by tanh, SB3's SAC networks and log-scale head). The learner's
+``noise_color``, ``use_sde`` and ``pink_noise`` fields choose the exploration noise instead of
+white: htspg's coloured noise for any family, SB3's gSDE, pink-noise-rl's ``PinkNoiseDist``
+(:func:`make_model`).
 :func:`htspg.experiments.training.train` hands such configs to :func:`train_peer`, so every
 executor runs them like any other job.
 
@@ -113,12 +116,8 @@ def evaluate_model(
     statistics. Results are shaped ``[1]`` (one seed), as
     :func:`~htspg.experiments.evaluation.evaluate` gives them.
 
-    A stochastic policy with coloured noise (``noise_color`` > 0) gives each episode its own
-    sequence, from a process of ``episodes`` sequences seeded like the torch generator
-    (finished episodes' rows are padded, so that a row stays one episode), and training's
-    process continues afterwards as if untouched. pink-noise-rl's ``PinkNoiseDist``, as
-    shipped, gives every episode the same value of its one sequence; afterwards its process
-    is put back where training left it.
+    Coloured noise: each episode its own sequence of a fresh process (:func:`_act`);
+    pink-noise-rl's process, shared by the episodes, is put back after (:func:`_pink_kept`).
     """
     normalizer = model.get_vec_normalize_env()
     state = task.initial_state(rng, episodes)
@@ -136,12 +135,7 @@ def evaluate_model(
             obs = task.observe(state).astype(np.float32)
             if normalizer is not None:
                 obs = normalizer.normalize_obs(obs)
-            if colour is not None:  # a row per episode, finished ones padded
-                rows = np.zeros((episodes, *obs.shape[1:]), np.float32)
-                rows[active] = obs
-                action = model.predict(rows, deterministic=deterministic)[0][active]
-            else:
-                action, _ = model.predict(obs, deterministic=deterministic)
+            action = _act(model, obs, deterministic, active, 0 if colour is None else episodes)
             tr = task.step(state, np.asarray(action, np.float64).reshape(len(active), -1))
             total_return[active] += tr.reward
             length[active] += 1
@@ -168,6 +162,21 @@ def evaluate_model(
     )
 
 
+def _act(
+    model: Any, obs: np.ndarray, deterministic: bool, active: np.ndarray, episodes: int
+) -> Any:
+    """The model's actions at ``obs``, the observations of the unfinished episodes
+    ``active``; with ``episodes`` > 0 the model sees one row per episode, the finished ones
+    padded, so that each row keeps its episode's coloured sequence (from the process of
+    ``episodes`` sequences that :func:`evaluate_model` seeds like its torch generator, and
+    puts away afterwards, so that training's process continues as if untouched)."""
+    if not episodes:
+        return model.predict(obs, deterministic=deterministic)[0]
+    padded = np.zeros((episodes, *obs.shape[1:]), np.float32)
+    padded[active] = obs
+    return model.predict(padded, deterministic=deterministic)[0][active]
+
+
 def _colour(model: Any) -> Any:
     """The policy's coloured exploration (:class:`htspg.sb3.ColoredExploration`), if any."""
     policy = model.policy
@@ -183,7 +192,8 @@ def _pink_process_owner(model: Any) -> Any:
 @contextmanager
 def _pink_kept(model: Any) -> Iterator[None]:
     """Restore pink-noise-rl's process (its distribution's ``gen``) on leaving: evaluating the
-    model does not move the noise its training draws."""
+    model does not move the noise its training draws. Inside, ``PinkNoiseDist`` acts as
+    shipped: every episode gets the same value of its one sequence."""
     owner = _pink_process_owner(model)
     saved = None if owner is None else copy.deepcopy(owner.gen)
     try:
