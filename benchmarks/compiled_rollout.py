@@ -37,10 +37,10 @@ import torch  # noqa: E402
 from htspg import estimators  # noqa: E402
 from htspg.algorithms import Sampler  # noqa: E402
 from htspg.envs import make_task  # noqa: E402
-from htspg.experiments.config import make_config  # noqa: E402
-from htspg.experiments.runner import build  # noqa: E402
 from htspg.policies import Policy  # noqa: E402
 from htspg.rollout import Batch, RolloutNoise, draw_noise, rollout  # noqa: E402
+from htspg.runs.config import make_config  # noqa: E402
+from htspg.runs.native import build  # noqa: E402
 
 LOOPS = (("pendulum", 16, 10), ("mario", 16, 120), ("pmc", 8, 120))
 

@@ -25,8 +25,8 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from htspg.experiments.executors import ProcessExecutor  # noqa: E402
-from htspg.experiments.grid import Grid  # noqa: E402
+from htspg.engine.executors import ProcessExecutor  # noqa: E402
+from htspg.engine.grid import Grid  # noqa: E402
 
 
 def grid(env: str, jobs: int, iterations: int) -> Grid:

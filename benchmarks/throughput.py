@@ -24,8 +24,8 @@ import torch  # noqa: E402
 
 import htspg  # noqa: E402, F401  (registers the environments)
 from htspg.algorithms import Sampler  # noqa: E402
-from htspg.experiments.config import make_config  # noqa: E402
-from htspg.experiments.runner import build  # noqa: E402
+from htspg.runs.config import make_config  # noqa: E402
+from htspg.runs.native import build  # noqa: E402
 
 
 def batched(batch_size: int, seeds: int, iterations: int) -> tuple[int, float]:

@@ -42,9 +42,9 @@ import htspg.trust_region as trust_region  # noqa: E402
 from htspg.advantages import ValueFunction  # noqa: E402
 from htspg.algorithms import Sampler  # noqa: E402
 from htspg.algorithms.trpo import TRPO  # noqa: E402
-from htspg.experiments.config import make_config  # noqa: E402
-from htspg.experiments.runner import build  # noqa: E402
 from htspg.guidance import Guidance  # noqa: E402
+from htspg.runs.config import make_config  # noqa: E402
+from htspg.runs.native import build  # noqa: E402
 
 PHASES = ("simulator", "rollout, rest", "GAE and value fits", "trust region", "of which KL",
           "discriminator")  # fmt: skip

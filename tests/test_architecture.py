@@ -11,8 +11,12 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from htspg.moved import MOVED
+
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "htspg"
+#: the three rooms above the core, lowest first: one run, many runs, the paper's figures
+ROOMS = ("htspg.runs", "htspg.engine", "htspg.figures")
 #: the longest function body allowed, in lines (the issue's "none over ~50 lines")
 MAX_FUNCTION_LINES = 60
 
@@ -112,7 +116,7 @@ def test_the_cycle_check_finds_a_circle() -> None:
     assert cycles(graph) == [["a", "b", "c"]]
 
 
-def test_core_does_not_import_the_experiments_layer() -> None:
+def test_core_does_not_import_the_rooms_above_it() -> None:
     """envs → distributions → policies → rollout → estimators → algorithms know nothing of
     run folders, figures, trainers or the command line."""
     core = ("htspg.envs", "htspg.distributions", "htspg.policies", "htspg.rollout")
@@ -120,7 +124,7 @@ def test_core_does_not_import_the_experiments_layer() -> None:
     graph = import_graph()
     for module, imported in graph.items():
         if module.startswith(core):
-            upward = {m for m in imported if m.startswith(("htspg.experiments", "htspg.cli"))}
+            upward = {m for m in imported if m.startswith(ROOMS + ("htspg.cli",))}
             assert not upward, (module, upward)
 
 
@@ -148,3 +152,44 @@ def test_no_function_is_long() -> None:
                 if length > MAX_FUNCTION_LINES:
                     long.append((path.relative_to(SRC).as_posix(), node.name, length))
     assert long == []
+
+
+def test_rooms_import_downward_only() -> None:
+    """figures → engine → runs → the core: a run knows no engine nor figure, the engine no
+    figure (imports inside functions count; so do those for type checkers only)."""
+    rank = {room: i for i, room in enumerate(ROOMS)}
+    upward = []
+    for path in PACKAGE.rglob("*.py"):
+        here = _module_name(path)
+        mine = next((rank[r] for r in ROOMS if here == r or here.startswith(r + ".")), None)
+        if mine is None:
+            continue
+        for name in _imported_names(ast.parse(path.read_text())):
+            theirs = next((rank[r] for r in ROOMS if name == r or name.startswith(r + ".")), -1)
+            if theirs > mine:
+                upward.append((here, name))
+    assert upward == []
+
+
+def test_nothing_in_src_imports_an_old_path() -> None:
+    """``htspg.experiments.*``, ``htspg.plots`` and ``htspg.render`` are shims for users: the
+    package itself imports the modules' new homes."""
+    old = tuple(MOVED) + ("htspg.experiments",)
+    found = [
+        (path.name, name)
+        for path in PACKAGE.rglob("*.py")
+        if path != PACKAGE / "moved.py"
+        for name in _imported_names(ast.parse(path.read_text()))
+        if name in old or name.startswith("htspg.experiments.")
+    ]
+    assert found == []
+
+
+def _imported_names(tree: ast.AST) -> list[str]:
+    names: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+    return names

@@ -88,9 +88,9 @@ def test_render_writes_a_gif(tmp_path: Path) -> None:
     ctypes.util.find_library("OSMesa") is None, reason="needs libosmesa6 (make render-deps)"
 )
 def test_strip_with_gifs_names_each_episode(tmp_path: Path) -> None:
-    """`python -m htspg.render strip OUT.png LABEL=RUN --gifs DIR` writes the strip and one
+    """`python -m htspg.figures.render strip OUT.png LABEL=RUN --gifs DIR` writes the strip and one
     GIF per labelled episode, named from the label (which may hold "=", as ν=2 does)."""
-    from htspg.render import gif_name, strip_in_subprocess
+    from htspg.figures.render import gif_name, strip_in_subprocess
 
     assert main(["train", "--env", "hopper", *TINY, "--out", str(tmp_path)]) == 0
     run = next(tmp_path.rglob("seed_0"))

@@ -34,8 +34,8 @@ from htspg.cli import main
 from htspg.distributions import Family, family_names, make_family, register_family
 from htspg.envs import TASKS, BatchedTask, BatchedTaskEnv, Transition, register_task
 from htspg.envs.base import float_field
-from htspg.experiments.catalog import budget_overrides
-from htspg.experiments.figures import task_panel
+from htspg.figures.catalog import budget_overrides
+from htspg.figures.figure import task_panel
 from htspg.params import check_positive
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -986,18 +986,18 @@ def test_sb3_sac_peer_takes_every_family(tmp_path: Path) -> None:
     """make_model: SB3's own SAC MlpPolicy for gaussian, HeavyTailedSACPolicy for any other
     family; htspg train --algo sb3-sac --policy student-t runs end to end."""
     from htspg.envs import make_task
-    from htspg.experiments import peers
-    from htspg.experiments.config import make_config
+    from htspg.runs import sb3_trainer
+    from htspg.runs.config import make_config
 
-    sb3 = peers.require_sb3()
+    sb3 = sb3_trainer.require_sb3()
     task = make_task("pmc")
-    gaussian, env = peers.make_model(
+    gaussian, env = sb3_trainer.make_model(
         sb3, make_config("pmc", "sb3-sac", "gaussian", max_env_steps=8), task, 0
     )
     assert type(gaussian.policy) is SACPolicy and gaussian.n_envs == 1
     env.close()
     config = make_config("pmc", "sb3-sac", "student-t", nu=3.0, max_env_steps=8)
-    model, env = peers.make_model(sb3, config, task, 0)
+    model, env = sb3_trainer.make_model(sb3, config, task, 0)
     assert isinstance(model.policy, HeavyTailedSACPolicy)
     assert (model.actor.family.name, model.actor.family.params) == ("student-t", {"nu": 3.0})
     env.close()

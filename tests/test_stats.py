@@ -122,12 +122,14 @@ def test_steps_to_threshold_and_late_fluctuation_of_raw_runs() -> None:
     assert late_fluctuation(runs, fraction=0.25).tolist() == [0.0, 0.0]
 
 
-def test_stats_and_plots_sit_below_the_experiments() -> None:
-    """htspg.stats loads neither plotting nor the experiments; htspg.plots not the experiments."""
+def test_stats_and_plots_sit_below_the_runs() -> None:
+    """htspg.stats loads neither plotting nor the runs; htspg.figures.plots not the runs."""
     code = (
-        "import sys, htspg.stats; a = set(sys.modules); import htspg.plots; b = set(sys.modules)\n"
-        "print(any(m.startswith(('htspg.experiments', 'matplotlib', 'torch')) for m in a))\n"
-        "print(any(m.startswith('htspg.experiments') for m in b))"
+        "import sys, htspg.stats; a = set(sys.modules)\n"
+        "import htspg.figures.plots; b = set(sys.modules)\n"
+        "print(any(m.startswith(('htspg.runs', 'htspg.engine', 'matplotlib', 'torch'))"
+        " for m in a))\n"
+        "print(any(m.startswith(('htspg.runs', 'htspg.engine')) for m in b))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

@@ -6,7 +6,9 @@ the last through a lazy entry point, so MuJoCo is not imported until it is made)
 """
 
 from htspg.envs import register_envs
+from htspg.moved import install
 
 register_envs()
+install()  # the old import paths of the modules that moved, for one release
 
 __version__ = "0.2.0"

@@ -1,4 +1,5 @@
-"""The ``htspg`` command line: parses, calls :mod:`htspg.experiments`, prints.
+"""The ``htspg`` command line: parses, calls :mod:`htspg.runs`, :mod:`htspg.engine` and
+:mod:`htspg.figures`, prints.
 
 Progress and logs go to stderr; ``--json`` prints exactly one JSON object on stdout.
 """
@@ -52,7 +53,7 @@ def _defaults_epilog() -> str:
         lines.append(
             f"  then, for {names}: the {figure} figure's step budget (max_env_steps, "
             f"eval_every_steps) and its tuned values for the (env, algo, policy), from "
-            f"src/htspg/experiments/tuned/{figure}.json; --iterations alone replaces the budget"
+            f"src/htspg/data/tuned/{figure}.json; --iterations alone replaces the budget"
         )
     lines.append(
         "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
@@ -95,9 +96,9 @@ def _train_params() -> tuple[list[Any], dict[str, list[Any]], dict[str, list[Any
     """What ``htspg train`` has flags for: the run-level fields, every learner's
     hyperparameters and every family's shape parameters (by learner and by family)."""
     from htspg.distributions import family_names, family_params
-    from htspg.experiments.config import TrainConfig, run_fields
-    from htspg.experiments.learners import learner_names, params_class
     from htspg.params import params_of
+    from htspg.runs.config import TrainConfig, run_fields
+    from htspg.runs.learners import learner_names, params_class
 
     run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
     algos = {a: params_of(params_class(a)) for a in learner_names()}
@@ -107,8 +108,8 @@ def _train_params() -> tuple[list[Any], dict[str, list[Any]], dict[str, list[Any
 
 def _add_train(sub: Any) -> None:
     from htspg.distributions import family_names
-    from htspg.experiments.learners import learner_names
     from htspg.flags import add_param_flags, grouped
+    from htspg.runs.learners import learner_names
 
     t = sub.add_parser(
         "train",
@@ -169,7 +170,7 @@ def _add_reproduce(sub: Any) -> None:
         "reproduce",
         help="reproduce a figure of the paper (see `htspg list`), or all of them",
         description="Train every configuration of a figure on the reported seeds (tuned "
-        "hyperparameters from src/htspg/experiments/tuned/ applied, the same environment-step "
+        "hyperparameters from src/htspg/data/tuned/ applied, the same environment-step "
         "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
         "results.json. Finished runs are reused and interrupted ones resume.",
     )
@@ -217,7 +218,7 @@ def _add_tune(sub: Any) -> None:
         "number and budget for every tuned entry: six at a quarter of the figure's budget for "
         "the 1-D figures; hopper: the scale, then the step size, then + constant guidance's "
         "weight, 200 iterations each) and "
-        "store the winners in src/htspg/experiments/tuned/<figure>.json.",
+        "store the winners in src/htspg/data/tuned/<figure>.json.",
     )
     tn.add_argument(
         "figure", help="parametrization, sparse-1d, beyond-paper, hopper-heavy-tailed or hopper"
@@ -319,7 +320,7 @@ def _add_backend_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
-    from htspg.experiments.executors import EXECUTORS
+    from htspg.engine.executors import EXECUTORS
 
     parser.add_argument(
         "--executor",
@@ -339,7 +340,7 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``htspg`` console script."""
-    from htspg.experiments.stopping import RunStopped, handle_signals
+    from htspg.runs.stopping import RunStopped, handle_signals
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -375,9 +376,9 @@ def _emit(obj: Any) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from htspg.experiments.config import make_config, parse_seeds
-    from htspg.experiments.training import train
     from htspg.flags import given
+    from htspg.runs.config import make_config, parse_seeds
+    from htspg.runs.train import train
 
     run, algos, families = _train_params()
     params = [*run, *(p for ps in (*algos.values(), *families.values()) for p in ps)]
@@ -399,7 +400,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from htspg.experiments.finished_runs import evaluate_run_dir
+    from htspg.figures.finished_runs import evaluate_run_dir
 
     results = evaluate_run_dir(Path(args.run_dir), args.episodes, args.seed)
     if args.json:
@@ -416,7 +417,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from htspg.experiments.finished_runs import plot_dir
+    from htspg.figures.finished_runs import plot_dir
 
     path = plot_dir(Path(args.dir), Path(args.out) if args.out else None, args.statistic)
     print(f"wrote {path}", file=sys.stderr)
@@ -427,7 +428,7 @@ def _list(args: argparse.Namespace) -> int:
     from htspg.algorithms import ALGORITHMS
     from htspg.distributions import family_names
     from htspg.envs import ENV_IDS
-    from htspg.experiments.catalog import figure_descriptions
+    from htspg.figures.catalog import figure_descriptions
 
     print("figures (htspg reproduce NAME [--quick], or all):")
     for name, description in figure_descriptions().items():
@@ -442,7 +443,7 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _seed_list(text: str) -> tuple[int, ...]:
-    from htspg.experiments.config import parse_seeds
+    from htspg.runs.config import parse_seeds
 
     if text.isdigit():
         if int(text) < 1:
@@ -452,19 +453,19 @@ def _seed_list(text: str) -> tuple[int, ...]:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from htspg.experiments import catalog
-    from htspg.experiments.clone_cache import CACHE_FOLDER, share_fits
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.figures import run_figure
+    from htspg.engine.executors import make_executor
+    from htspg.figures import catalog
+    from htspg.figures.figure import run_figure
+    from htspg.runs.bc_cache import CACHE_FOLDER, share_fits
 
     names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
     figures = [catalog.with_backend(fig, args.backend) for fig in figures]
-    from htspg.experiments.learners import PEERS
-    from htspg.experiments.tuned_values import load_tuned
+    from htspg.runs.defaults import load_tuned
+    from htspg.runs.learners import PEERS
 
     if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
-        from htspg.experiments.peers import require_sb3
+        from htspg.runs.sb3_trainer import require_sb3
 
         require_sb3()
     figures = [_zoo_available(fig) for fig in figures]
@@ -496,7 +497,7 @@ def _zoo_available(fig: Any) -> Any:
     """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
     import importlib.util
 
-    from htspg.experiments import catalog
+    from htspg.figures import catalog
 
     if importlib.util.find_spec("rl_zoo3") is not None:
         return fig
@@ -514,7 +515,7 @@ def _render(args: argparse.Namespace) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "osmesa")
-    from htspg.render import play, write_video
+    from htspg.figures.render import play, write_video
 
     if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
         raise HtspgError(f"--out {args.out} must end in .gif or .mp4")
@@ -534,8 +535,8 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.tuning import tune
+    from htspg.engine.executors import make_executor
+    from htspg.figures.tuning import tune
 
     executor = make_executor(args.executor, args.workers, args.address)
     command = "htspg tune " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""
@@ -574,9 +575,9 @@ def _demonstrations(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.grid import Grid
-    from htspg.experiments.sweep import run_sweep
+    from htspg.engine.executors import make_executor
+    from htspg.engine.grid import Grid
+    from htspg.engine.sweep import run_sweep
 
     grid = Grid.from_json(args.grid)
     if args.seeds_per_job is not None:

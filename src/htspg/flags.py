@@ -1,7 +1,7 @@
 """``htspg train``'s flags, generated from the parameters' own definitions.
 
 Three sources, each written once: the run-level fields of
-:class:`~htspg.experiments.config.TrainConfig`, every registered learner's hyperparameter
+:class:`~htspg.runs.config.TrainConfig`, every registered learner's hyperparameter
 fields, and every policy family's shape parameters. A field becomes ``--its-name``, typed by
 its annotation, with its docstring as the help; a flag shared by several algorithms (``--lr``)
 appears once and says which take it. Every generated flag defaults to "unset", so that a value

@@ -14,10 +14,10 @@ from htspg.demos import Demonstrations
 from htspg.distributions import make_family
 from htspg.envs.base import Array, Transition
 from htspg.errors import HtspgError
-from htspg.experiments.config import make_config
 from htspg.guidance import Guidance, GuidanceSettings
 from htspg.imitation import behaviour_clone, clone, demo_log_likelihood, held_out_episodes
 from htspg.policies import MLPLocation, Policy
+from htspg.runs.config import make_config
 
 
 class EndingReach(DenseReach):
@@ -105,7 +105,7 @@ def test_step_based_seed_alone_equals_seed_in_a_group(tmp_path: Path) -> None:
 
 def test_config_fields_reach_the_algorithms() -> None:
     """max_kl, min_batch_steps and δ0 from the config end up in TRPO and LOGO."""
-    from htspg.experiments.runner import build
+    from htspg.runs.native import build
 
     config = make_config(
         "hopper", "logo", "gaussian", max_kl=0.02, delta0=0.005, min_batch_steps=2000
@@ -218,8 +218,8 @@ def test_behaviour_cloning_fits_the_demonstrations(tmp_path: Path) -> None:
 def test_bc_warm_start_changes_the_initial_parameters(tmp_path: Path) -> None:
     """`train` with ``bc_warm_start`` starts Sparse Hopper's HT-SPG from the BC fit of the
     packaged demonstrations: the iteration-0 evaluation differs from a cold start's."""
-    from htspg.experiments.store import read_progress
-    from htspg.experiments.training import train
+    from htspg.runs.files import read_progress
+    from htspg.runs.train import train
 
     common = dict(
         iterations=1, batch_size=1, hidden=(8,), eval_every=1, eval_episodes=1,
@@ -327,9 +327,9 @@ def test_bc_warm_start_to_convergence_is_recorded_and_is_iteration_0(tmp_path: P
     """`train` with ``bc_holdout`` writes each seed's fit to bc.json (the held-out episode,
     log-likelihoods, MSEs, steps run and kept), and iteration 0 of progress.csv is the
     evaluation of that warm-start policy, in both modes."""
-    from htspg.experiments.runner import build
-    from htspg.experiments.store import read_progress
-    from htspg.experiments.training import train
+    from htspg.runs.files import read_progress
+    from htspg.runs.native import build
+    from htspg.runs.train import train
 
     common = dict(
         iterations=1, batch_size=1, hidden=(8,), eval_every=1, eval_episodes=1,

@@ -105,7 +105,7 @@ def test_guidance_step_stays_within_delta(tmp_path: Path) -> None:
 def test_demonstrations_of_another_task_are_refused(tmp_path: Path) -> None:
     """Demonstrations whose observation or action size differs from the task's are an error
     naming the file, when the runner loads them."""
-    from htspg.experiments.runner import load_demonstrations
+    from htspg.runs.native import load_demonstrations
 
     zeros = np.zeros(4)
     path = tmp_path / "hopper_like.npz"
@@ -163,9 +163,9 @@ def test_guidance_alone_imitates_the_demonstrations(tmp_path: Path) -> None:
 def test_trains_on_sparse_hopper_with_the_shipped_demonstrations(tmp_path: Path) -> None:
     """`train` runs LOGO on Sparse Hopper with the packaged demonstrations and checkpoints
     the discriminator and the schedule."""
-    from htspg.experiments.config import make_config
-    from htspg.experiments.store import load_checkpoint
-    from htspg.experiments.training import train
+    from htspg.runs.config import make_config
+    from htspg.runs.files import load_checkpoint
+    from htspg.runs.train import train
 
     config = make_config(
         "hopper",

@@ -12,10 +12,10 @@ from dense_tasks import DenseReach
 
 from htspg.algorithms import TRPO, Sampler, make_algorithm
 from htspg.distributions import make_family
-from htspg.experiments.config import make_config
-from htspg.experiments.store import load_checkpoint
-from htspg.experiments.training import train
 from htspg.policies import MLPLocation, Policy
+from htspg.runs.config import make_config
+from htspg.runs.files import load_checkpoint
+from htspg.runs.train import train
 from htspg.trust_region import mean_kl
 
 

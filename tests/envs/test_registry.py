@@ -34,10 +34,10 @@ from htspg.envs import (
 )
 from htspg.envs.base import Array, float_field
 from htspg.errors import HtspgError
-from htspg.experiments.config import TrainConfig
-from htspg.experiments.learners import learner_names, params_class
-from htspg.experiments.runfolder import progress_columns
 from htspg.params import params_of
+from htspg.runs.config import TrainConfig
+from htspg.runs.folder import progress_columns
+from htspg.runs.learners import learner_names, params_class
 
 NAMES = list(TASKS)
 SEEDS = [0, 3]
