@@ -1,5 +1,6 @@
-"""Statistics over seeds: bootstrap intervals of any aggregate, Wilson and cluster intervals,
-the per-seed summaries of evaluation curves."""
+"""Statistics over seeds: bootstrap intervals of any aggregate and their coverage, Wilson and
+cluster intervals, the rank test and Holm's correction, the per-seed summaries of evaluation
+curves."""
 
 from __future__ import annotations
 
@@ -11,14 +12,20 @@ import pytest
 import scipy.stats
 
 from htspg.stats import (
+    MEAN_INTERVAL_COVERAGE,
     bootstrap_ci,
     cluster_interval,
+    holm,
+    holm_family,
+    holm_verdict,
+    interval_coverage,
     interval_estimate,
     iqm,
     late_fluctuation,
     mean_interval,
     probability_of_improvement,
     proportion_ci,
+    rank_test,
     seed_fraction,
     steps_to_threshold,
 )
@@ -149,3 +156,75 @@ def test_probability_of_improvement_counts_pairs_with_ties_as_halves() -> None:
     assert probability_of_improvement([1.0] * 10, [0.0] * 10)["ci95"] == [1.0, 1.0]
     with pytest.raises(ValueError, match="at least one value"):
         probability_of_improvement([], [1.0])
+
+
+#: the seeds' values of the coverage simulations: a draw and the population mean
+POPULATIONS = {
+    "normal": (lambda rng, shape: rng.normal(size=shape), 0.0),
+    "exponential": (lambda rng, shape: rng.exponential(size=shape), 1.0),
+}
+
+
+@pytest.mark.parametrize("population", sorted(MEAN_INTERVAL_COVERAGE))
+def test_the_mean_interval_covers_what_the_pages_say(population: str) -> None:
+    """1000 samples of 10 seeds: the share whose "95%" interval holds the true mean is the
+    stated coverage (within 3 binomial standard errors, 0.03), well short of 95%."""
+    draw, truth = POPULATIONS[population]
+    measured = interval_coverage(draw, truth, seeds=10, simulations=1000, seed=1)
+    assert measured == pytest.approx(MEAN_INTERVAL_COVERAGE[population], abs=0.03)
+    assert measured < 0.93
+
+
+def test_bca_would_not_cover_much_more() -> None:
+    """scipy's BCa interval of the same 1000 normal samples of 10 covers about as often as
+    the percentile one (why the pages label the percentile intervals instead of switching)."""
+    draw, truth = POPULATIONS["normal"]
+    values = draw(np.random.default_rng(1), (10, 1000))
+    res = scipy.stats.bootstrap(
+        (values,), np.mean, axis=0, method="BCa", n_resamples=2000,
+        random_state=np.random.default_rng(1),
+    )  # fmt: skip
+    low, high = res.confidence_interval
+    bca = float(np.mean((low <= truth) & (truth <= high)))
+    assert bca == pytest.approx(MEAN_INTERVAL_COVERAGE["normal"], abs=0.03)
+
+
+def test_rank_test_is_scipys_two_sided_mann_whitney() -> None:
+    x, y = [0.0, 0.1, 0.3, 0.9, 1.0], [0.2, 0.4, 0.5, 0.6, 0.8, 0.7]
+    want = scipy.stats.mannwhitneyu(x, y, alternative="two-sided").pvalue
+    assert rank_test(x, y) == pytest.approx(want)
+    assert rank_test([1.0] * 10, [1.0] * 10) == 1.0
+    assert rank_test([1.0] * 10, [0.0] * 10) < 1e-3  # separated, all tied within: asymptotic
+    assert probability_of_improvement(x, y)["p"] == rank_test(x, y)
+
+
+def test_holm_steps_down_and_stays_monotone() -> None:
+    """Holm 1979 by hand: sorted p (0.01, 0.02, 0.03, 0.5) times (4, 3, 2, 1) is (0.04, 0.06,
+    0.06, 0.5) after the running maximum; the order of the input is kept."""
+    adjusted = holm([0.5, 0.03, 0.01, 0.02])
+    assert adjusted == pytest.approx([0.5, 0.06, 0.04, 0.06])
+    assert holm([0.4, 0.9]) == pytest.approx([0.8, 0.9])
+    assert holm([0.7, 0.8, 0.9]).max() == 1.0  # capped
+
+
+def test_holm_controls_the_family_wise_error_under_the_null() -> None:
+    """20 true nulls (uniform p) per family, 2000 families: Holm rejects anything in at most
+    about 5% of them; unadjusted, most families have a false rejection."""
+    p = np.random.default_rng(0).uniform(size=(2000, 20))
+    any_holm = np.mean([np.any(holm(row) < 0.05) for row in p])
+    assert any_holm <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / 2000)
+    assert np.mean(np.any(p < 0.05, axis=1)) > 0.6
+
+
+def test_holm_family_gives_each_comparison_its_corrected_verdict() -> None:
+    strong = probability_of_improvement([1.0] * 10, [0.0] * 10)
+    weak = probability_of_improvement([1, 1, 1, 0, 0, 1, 1, 0, 1, 1], [0.0] * 5 + [1.0] * 5)
+    worse = probability_of_improvement([0.0] * 10, [1.0] * 10)
+    family = holm_family([strong, weak, worse])
+    assert [c["verdict"] for c in family] == ["X better", "not established", "Y better"]
+    assert all(c["family"] == 3 for c in family)
+    # the weak one has the largest p: Holm's multiplier for it is 1, for the smallest 3
+    assert family[1]["p_holm"] == pytest.approx(weak["p"])
+    assert family[0]["p_holm"] == pytest.approx(3 * strong["p"])
+    assert holm_verdict(0.5, 0.0) == "not established"
+    assert holm_family([]) == []

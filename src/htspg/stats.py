@@ -1,7 +1,8 @@
 """Statistics over seeds as pure functions of arrays: interquartile means, percentile-bootstrap
-intervals of any aggregate, Wilson intervals of proportions, a cluster bootstrap, and the
-per-seed summaries of learning curves (rliable's recommendations: report intervals, never
-best-of runs).
+intervals of any aggregate (and their simulated coverage), Wilson intervals of proportions, a
+cluster bootstrap, the probability of improvement with its rank test and the Holm–Bonferroni
+correction over a family of them, and the per-seed summaries of learning curves (rliable's
+recommendations: report intervals, never best-of runs).
 
 The aggregate is passed in, as in rliable's ``get_interval_estimates(score_dict, func)``:
 any ``aggregate(x, axis=k)`` that reduces an axis (``np.mean``, :func:`iqm`, ``np.median``).
@@ -21,6 +22,19 @@ Array = NDArray[np.float64]
 Aggregate = Callable[..., Any]
 #: bootstrap resamples of every interval
 BOOTSTRAP_RESAMPLES = 2000
+#: the family-wise error rate at which a Holm-corrected comparison counts as established
+FAMILY_ALPHA = 0.05
+#: the simulated coverage of :func:`interval_estimate`'s nominal 95% interval of a mean over 10
+#: seeds, by the distribution of the seeds' values (:func:`interval_coverage`, 1000 samples
+#: each; tests/test_stats.py measures it again): a percentile bootstrap of 10 values is
+#: narrower than its name, and scipy's BCa is no better here (0.90 and 0.87)
+MEAN_INTERVAL_COVERAGE = {"normal": 0.90, "exponential": 0.86}
+#: how the intervals of means are made and what they cover, for every page that shows them
+MEAN_INTERVAL_NOTE = (
+    "95% percentile-bootstrap intervals (nominal: over 10 seeds they cover about "
+    f"{MEAN_INTERVAL_COVERAGE['normal']:.0%} of a normal mean and "
+    f"{MEAN_INTERVAL_COVERAGE['exponential']:.0%} of an exponential one, simulated)"
+)
 
 
 def iqm(values: ArrayLike, axis: int = 0) -> Array:
@@ -77,6 +91,25 @@ def mean_interval(values: ArrayLike) -> dict[str, Any]:
     return {"mean": float(point), "ci95": [float(lo), float(hi)]}
 
 
+def interval_coverage(
+    draw: Callable[[np.random.Generator, tuple[int, int]], Array],
+    truth: float,
+    seeds: int = 10,
+    simulations: int = 1000,
+    aggregate: Aggregate = np.mean,
+    seed: int = 0,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+) -> float:
+    """The fraction of ``simulations`` samples of ``seeds`` values whose
+    :func:`interval_estimate` of ``aggregate`` holds ``truth``, the population's value:
+    ``draw(rng, shape)`` returns ``shape`` independent values. All samples are bootstrapped in
+    one vectorized call (each is a column of a ``[seeds, simulations]`` array)."""
+    rng = np.random.default_rng(seed)
+    values = draw(rng, (seeds, simulations))
+    _, lo, hi = interval_estimate(values, aggregate, seed=seed, resamples=resamples)
+    return float(np.mean((lo <= truth) & (truth <= hi)))
+
+
 def proportion_ci(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a proportion (sensible at 0/n and n/n, unlike a bootstrap)."""
     ci = scipy.stats.binomtest(successes, trials).proportion_ci(confidence, method="wilson")
@@ -104,7 +137,8 @@ def probability_of_improvement(
 ) -> dict[str, Any]:
     """P(X > Y) + ½ P(X = Y) for a run X of one configuration and a run Y of another (rliable's
     probability of improvement): the Mann–Whitney U of ``x`` over ``n·m``, with a
-    percentile-bootstrap interval that resamples the seeds of each sample independently.
+    percentile-bootstrap interval that resamples the seeds of each sample independently, and
+    ``p``, the :func:`rank_test` of P = ½.
 
     0.5: neither is better; 1: every seed of ``x`` beats every seed of ``y``. Where every value
     of both samples is the same the interval collapses to the point.
@@ -117,9 +151,9 @@ def probability_of_improvement(
         u = scipy.stats.mannwhitneyu(a, b, axis=axis, method="asymptotic").statistic
         return u / (a.shape[axis] * b.shape[axis])
 
-    point = float(score(x, y))
+    point, p = float(score(x, y)), rank_test(x, y)
     if np.all(np.concatenate([x, y]) == x[0]) or min(len(x), len(y)) < 2:
-        return {"probability": point, "ci95": [point, point], "n": len(x), "m": len(y)}
+        return {"probability": point, "ci95": [point, point], "n": len(x), "m": len(y), "p": p}
     res = scipy.stats.bootstrap(
         (x, y),
         score,
@@ -131,7 +165,58 @@ def probability_of_improvement(
         random_state=np.random.default_rng(seed),
     )
     interval = [float(res.confidence_interval.low), float(res.confidence_interval.high)]
-    return {"probability": point, "ci95": interval, "n": len(x), "m": len(y)}
+    return {"probability": point, "ci95": interval, "n": len(x), "m": len(y), "p": p}
+
+
+def rank_test(x: ArrayLike, y: ArrayLike) -> float:
+    """The two-sided p-value of the Mann–Whitney U test of P(X > Y) + ½P(X = Y) = ½, the
+    rank test whose statistic is the probability of improvement (scipy's exact distribution
+    when neither sample has ties and both are small, else the normal approximation with its
+    tie correction). Two samples of one and the same constant give 1."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if np.all(np.concatenate([x, y]) == x[0]):
+        return 1.0
+    return float(scipy.stats.mannwhitneyu(x, y, alternative="two-sided").pvalue)
+
+
+def holm(pvalues: ArrayLike) -> Array:
+    """Holm–Bonferroni adjusted p-values of a family of tests (Holm 1979): the i-th smallest
+    of m becomes max over j ≤ i of (m − j + 1)·p₍ⱼ₎, capped at 1. Rejecting where the
+    adjusted value is below α keeps the family-wise error rate at α under any dependence."""
+    p = np.asarray(pvalues, dtype=np.float64)
+    order = np.argsort(p, kind="stable")
+    m = len(p)
+    stepped = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    adjusted = np.empty(m)
+    adjusted[order] = np.minimum(stepped, 1.0)
+    return adjusted
+
+
+def holm_family(
+    comparisons: Sequence[dict[str, Any]], alpha: float = FAMILY_ALPHA
+) -> list[dict[str, Any]]:
+    """A family of :func:`probability_of_improvement` results, each copied with its
+    Holm-adjusted ``p_holm`` over the family, the ``family`` size and its
+    :func:`holm_verdict`."""
+    adjusted = holm([c["p"] for c in comparisons]) if comparisons else np.empty(0)
+    return [
+        {
+            **c,
+            "p_holm": float(a),
+            "family": len(comparisons),
+            "verdict": holm_verdict(c["probability"], float(a), alpha),
+        }
+        for c, a in zip(comparisons, adjusted, strict=True)
+    ]
+
+
+def holm_verdict(probability: float, adjusted_p: float, alpha: float = FAMILY_ALPHA) -> str:
+    """What a comparison X vs Y says once its family is corrected: "X better" or "Y better"
+    where the Holm-adjusted p is below ``alpha`` (the side from P(X > Y)), else
+    "not established"."""
+    if adjusted_p >= alpha or probability == 0.5:
+        return "not established"
+    return "X better" if probability > 0.5 else "Y better"
 
 
 def cluster_interval(

@@ -1,5 +1,6 @@
 """A figure's comparisons: per configuration both evaluation modes, the seeds that ever
-succeed (Wilson), steps to the threshold, wall time; per pair the probability of improvement."""
+succeed (Wilson), steps to the threshold, wall time; per pair the probability of improvement,
+its rank test and Holm's correction."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from htspg.experiments.comparisons import (
+    MEASURES,
     Compared,
     comparison_tables,
     entry_row,
@@ -14,7 +16,7 @@ from htspg.experiments.comparisons import (
     pair_row,
 )
 from htspg.experiments.curves import SeedCurves
-from htspg.stats import probability_of_improvement, proportion_ci
+from htspg.stats import holm, probability_of_improvement, proportion_ci
 
 
 def _curves(label: str, finals: list[float], det: bool = True, peak: float = 0.0) -> SeedCurves:
@@ -68,3 +70,20 @@ def test_tables_list_every_configuration_and_the_pairs_present() -> None:
     assert "| A | Y | 2 | 0.00 [0.00, 0.00] | – |" in text
     assert "never" in text and "| A | X | Y |" in text
     assert numbers["pairs"][0]["final_det_success_rate"] is None
+
+
+def test_pairs_are_holm_corrected_over_the_figures_family() -> None:
+    """Every pair × measure is one member of the family: each carries its rank test's p,
+    Holm's p over all of them and the verdict, and the table prints them."""
+    compared = [
+        Compared("a/x", "A", _curves("X", [1.0] * 6)),
+        Compared("a/y", "A", _curves("Y", [0.0] * 6)),
+        Compared("a/z", "A", _curves("Z", [1.0, 0.0] * 3)),
+    ]
+    text, numbers = comparison_tables(compared, [("a/x", "a/y"), ("a/z", "a/y")], 0.9)
+    cells = [p[k] for p in numbers["pairs"] for k, _ in MEASURES if p[k] is not None]
+    assert {c["family"] for c in cells} == {len(cells)}
+    assert [c["p_holm"] for c in cells] == pytest.approx(list(holm([c["p"] for c in cells])))
+    assert numbers["pairs"][0]["final_success_rate"]["verdict"] == "X better"
+    assert numbers["pairs"][1]["final_success_rate"]["verdict"] == "not established"
+    assert f"family of {len(cells)} comparisons" in text and "Holm" in text

@@ -1,6 +1,7 @@
 """A figure's pairwise comparisons: for each pair of configurations (a heavy-tailed policy and
 the Gaussian one it is compared with), the probability of improvement over seeds with its
-bootstrap interval; and per configuration, both evaluation modes, the seeds that ever succeed
+bootstrap interval and its rank test, Holm-corrected over all the figure's comparisons (pairs
+× measures: the family); and per configuration, both evaluation modes, the seeds that ever succeed
 with Wilson intervals, the median steps to the threshold and the wall time per run.
 
 Figures declare their pairs (:attr:`htspg.experiments.figures.Figure.comparisons`) by entry
@@ -17,6 +18,8 @@ import numpy as np
 
 from htspg.experiments.curves import SeedCurves
 from htspg.stats import (
+    FAMILY_ALPHA,
+    holm_family,
     mean_interval,
     probability_of_improvement,
     proportion_ci,
@@ -90,6 +93,28 @@ def pair_row(better: Compared, base: Compared) -> dict[str, Any]:
     return row
 
 
+def corrected(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """:func:`pair_row` results with every measure's comparison Holm-corrected over all the
+    rows' comparisons (:func:`htspg.stats.holm_family`)."""
+    cells = [(i, key) for i, r in enumerate(rows) for key, _ in MEASURES if r[key] is not None]
+    family = holm_family([rows[i][key] for i, key in cells])
+    out = [dict(r) for r in rows]
+    for (i, key), c in zip(cells, family, strict=True):
+        out[i][key] = c
+    return out
+
+
+def _p(value: float) -> str:
+    return f"{value:.2g}" if value < 0.01 else f"{value:.2f}"
+
+
+def _pi_cell(stat: dict[str, Any] | None) -> str:
+    if stat is None:
+        return "–"
+    verdict = stat["verdict"] if stat["verdict"] == "not established" else f"**{stat['verdict']}**"
+    return f"{_ci(stat, 'probability', 2)}; p {_p(stat['p'])}, Holm {_p(stat['p_holm'])}: {verdict}"
+
+
 def _ci(stat: dict[str, Any] | None, point: str, digits: int) -> str:
     if stat is None:
         return "–"
@@ -123,17 +148,23 @@ def comparison_tables(
             f"| {'never' if median is None else f'{median:.3g}'} "
             f"| {r['wall_s_per_run']['mean']:.0f}, {r['wall_s_per_run']['max']:.0f} |"
         )
-    rows = [pair_row(by_key[a], by_key[b]) for a, b in pairs if a in by_key and b in by_key]
+    rows = corrected(
+        [pair_row(by_key[a], by_key[b]) for a, b in pairs if a in by_key and b in by_key]
+    )
+    family = sum(r[k] is not None for r in rows for k, _ in MEASURES)
     lines += [
         "",
         "Probability of improvement P(X > Y) + ½P(X = Y) over seeds (Mann–Whitney U / nm; "
-        "95% percentile bootstrap, seeds resampled within each configuration):",
+        "95% percentile bootstrap, seeds resampled within each configuration); p: the "
+        "two-sided Mann–Whitney U test of P = ½; Holm: p adjusted by Holm–Bonferroni over "
+        f"this figure's family of {family} comparisons (every pair × measure below); a side "
+        f"is established where Holm's p < {FAMILY_ALPHA:g}:",
         "",
         "| panel | X | Y |" + "".join(f" {h} |" for _, h in MEASURES),
         "|---|---|---|" + "---|" * len(MEASURES),
     ]
     for r in rows:
-        cells = "".join(f" {_ci(r[k], 'probability', 2)} |" for k, _ in MEASURES)
+        cells = "".join(f" {_pi_cell(r[k])} |" for k, _ in MEASURES)
         lines.append(f"| {r['panel']} | {r['label']} | {r['versus_label']} |{cells}")
     return "\n".join(lines) + "\n", {"entries": entries, "pairs": rows}
 
@@ -142,6 +173,7 @@ __all__ = [
     "MEASURES",
     "Compared",
     "comparison_tables",
+    "corrected",
     "entry_row",
     "ever_succeeded",
     "pair_row",

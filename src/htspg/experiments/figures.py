@@ -22,7 +22,13 @@ from htspg.experiments.hopper_report import hopper_outputs
 from htspg.experiments.runfolder import config_dir
 from htspg.experiments.store import write_json
 from htspg.plots import Panel, plot_learning_curves, results_table, write_table
-from htspg.stats import late_fluctuation, mean_interval, seed_fraction, steps_to_threshold
+from htspg.stats import (
+    MEAN_INTERVAL_NOTE,
+    late_fluctuation,
+    mean_interval,
+    seed_fraction,
+    steps_to_threshold,
+)
 
 ALGO_LABELS = {"htspg": "HT-SPG", "rpg": "RPG", "momentum": "Momentum", "storm-pg": "STORM-PG"}
 
@@ -203,8 +209,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         body,
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
         "policy (the deterministic columns: of its location, the noise set to zero; SB3: "
-        "predict(deterministic=True)); means over seeds with 95% percentile-bootstrap "
-        "intervals.\n",
+        f"predict(deterministic=True)); means over seeds with {MEAN_INTERVAL_NOTE}; Wilson "
+        "intervals for fractions of seeds.\n",
     )
     for env, folders in metric_folders.items():
         results[env] = hopper_outputs(

@@ -101,7 +101,8 @@ def snapshot_outputs(out: Path, name: str, folders: dict[str, Path]) -> dict[str
     ]
     table = (
         "\n## Steps survived per episode by the final policies\n\n"
-        "| policy | iteration | steps survived, mean [95% CI] | seeds × episodes |\n"
+        "| policy | iteration | steps survived, mean [95% percentile bootstrap over seeds] "
+        "| seeds × episodes |\n"
         "|---|---|---|---|\n" + "\n".join(lines) + "\n\n"
         f"Frames: {report['strip_png']}\n"
     )
