@@ -1,5 +1,5 @@
-"""Gymnasium's MountainCarContinuous-v0 as a batched task, checked transition by transition
-against Gymnasium's own environment."""
+"""Gymnasium's MountainCarContinuous-v0 as a batched task, checked step by step against
+Gymnasium's own environment (to float32 rounding: observations within 10⁻⁶)."""
 
 from __future__ import annotations
 

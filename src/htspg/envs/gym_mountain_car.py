@@ -5,8 +5,10 @@ The one difference from calling Gymnasium's environment directly is where action
 clipped: Gymnasium clips the force to [-1, 1] but charges ``0.1·a²`` on the action as given;
 here the action is clipped first, as every Stable-Baselines3 agent does before it calls
 ``env.step``, so a heavy-tailed sample of 10³ costs what the clipped push of 1 costs instead of
-10⁵. Within the bounds the two agree transition by transition
-(``tests/envs/test_gym_mountain_car.py`` checks it against Gymnasium's own environment).
+10⁵. Within the bounds the two agree to float32 rounding, not bit for bit: each step's
+observation within 10⁻⁶ and the same rewards and episode ends
+(``tests/envs/test_gym_mountain_car.py`` checks it against Gymnasium's own environment;
+``benchmarks/mcc_parity.py`` measures how far the states drift apart over whole episodes).
 Gymnasium keeps the state in float32; so does :meth:`GymMountainCar.step` (it rounds the
 next state to float32), so that both forms see the same positions at the goal.
 """
