@@ -95,7 +95,8 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     fig.set_size_inches(width, PANELS_HEIGHT_IN + LEGEND_ROW_IN * -(-len(labels) // ncol))
     label = "mean" if statistic == "mean" else "interquartile mean"
     modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
-    fig.suptitle(f"{label} over seeds, 95% bootstrap interval{modes}", fontsize=11)
+    band = "95% percentile-bootstrap interval (nominal)"
+    fig.suptitle(f"{label} over seeds, {band}{modes}", fontsize=11)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
@@ -180,7 +181,7 @@ def plot_metric_curves(
     ncol = legend_columns(labels, 5.2 * cols, most=3)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
-    fig.suptitle(f"{title}: mean over seeds, 95% bootstrap interval{modes}")
+    fig.suptitle(f"{title}: mean over seeds, 95% percentile-bootstrap interval (nominal){modes}")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)

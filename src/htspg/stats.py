@@ -27,7 +27,8 @@ FAMILY_ALPHA = 0.05
 #: the simulated coverage of :func:`interval_estimate`'s nominal 95% interval of a mean over 10
 #: seeds, by the distribution of the seeds' values (:func:`interval_coverage`, 1000 samples
 #: each; tests/test_stats.py measures it again): a percentile bootstrap of 10 values is
-#: narrower than its name, and scipy's BCa is no better here (0.90 and 0.87)
+#: narrower than its name, and scipy's BCa is no better here (0.90 and 0.88;
+#: benchmarks/interval_coverage.py prints both for five populations)
 MEAN_INTERVAL_COVERAGE = {"normal": 0.90, "exponential": 0.86}
 #: how the intervals of means are made and what they cover, for every page that shows them
 MEAN_INTERVAL_NOTE = (
