@@ -171,9 +171,10 @@ def probability_of_improvement(
 
 def rank_test(x: ArrayLike, y: ArrayLike) -> float:
     """The two-sided p-value of the Mann–Whitney U test of P(X > Y) + ½P(X = Y) = ½, the
-    rank test whose statistic is the probability of improvement (scipy's exact distribution
-    when neither sample has ties and both are small, else the normal approximation with its
-    tie correction). Two samples of one and the same constant give 1."""
+    rank test whose statistic is the probability of improvement (scipy's default: the exact
+    distribution when a sample has at most 8 values and there are no ties, else the normal
+    approximation with tie and continuity corrections, as for 10 seeds against 10). Two
+    samples of one and the same constant give 1."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     if np.all(np.concatenate([x, y]) == x[0]):
         return 1.0
