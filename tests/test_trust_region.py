@@ -7,16 +7,19 @@ import math
 import numpy as np
 import pytest
 import scipy.integrate
+import scipy.stats
 import torch
 from torch.distributions import kl_divergence
 
 from htspg.distributions import family_names, make_family
 from htspg.policies import MLPLocation, Policy
 from htspg.trust_region import (
+    QUADRATURE_RANGE,
     backtracking_line_search,
     conjugate_gradient,
     fisher_constants,
     fisher_vector_product,
+    kl_range,
     mean_kl,
     quadrature_kl,
     trust_region_step,
@@ -143,6 +146,42 @@ def test_quadrature_kl_is_accurate(name: str, params: dict, rtol: float) -> None
         except NotImplementedError:
             expected = _scipy_kl(name, params, loc, scale)
         assert float(quadrature_kl(family, p, q)[0]) == pytest.approx(expected, rel=rtol)
+
+
+def _scipy_student_t_kl(nu: float, loc: float, scale: float) -> float:
+    """KL(t_ν ‖ t_ν(loc, scale)) by scipy's adaptive quadrature on each half-line (the
+    integrand of ν = 0.5 decays only as |x|^-1.5 log |x|)."""
+    p, q = scipy.stats.t(nu), scipy.stats.t(nu, loc, scale)
+    halves = [
+        scipy.integrate.quad(
+            lambda x: p.pdf(x) * (p.logpdf(x) - q.logpdf(x)), a, b, limit=1000, epsrel=1e-12
+        )[0]
+        for a, b in ((-np.inf, 0.0), (0.0, np.inf))
+    ]
+    return sum(halves)
+
+
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
+@pytest.mark.parametrize("nu", [0.5, 1.0, 2.0, 5.0])
+def test_student_t_kl_covers_heavy_tails(nu: float) -> None:
+    """The Student-t KL rule is widened where its tails are heavy (ν ≤ 1: the rule on
+    |t| ≤ 12 was 4.5% off at ν = 0.5 and 2·10⁻⁴ at ν = 1) and matches scipy to 1e-7."""
+    family = make_family("student-t", nu=nu)
+    one = torch.ones(1, dtype=torch.float64)
+    p = family.distribution(0.0 * one, one)
+    for loc, scale in [(0.3, 1.0), (0.0, 1.2), (0.1, 1.1), (0.05, 0.98), (0.5, 1.5)]:
+        q = family.distribution(loc * one, scale * one)
+        expected = _scipy_student_t_kl(nu, loc, scale)
+        assert float(quadrature_kl(family, p, q)[0]) == pytest.approx(expected, rel=1e-7)
+
+
+def test_kl_range_widens_only_heavy_tails() -> None:
+    """The families whose tails sinh 12 already covers keep the |t| ≤ 12 rule (so their KLs
+    are unchanged); the Student-t widens as ν falls."""
+    for name, params in [("student-t", {"nu": 2.0}), ("logistic", {}), ("gumbel", {})]:
+        assert kl_range(make_family(name, **params)) == QUADRATURE_RANGE
+    widths = [kl_range(make_family("student-t", nu=nu)) for nu in (1.5, 1.0, 0.5)]
+    assert QUADRATURE_RANGE < widths[0] < widths[1] < widths[2]
 
 
 def test_mean_kl_chunks_agree_and_vanish_at_theta() -> None:

@@ -16,10 +16,13 @@ is LOGO's analytic Fisher-vector product for the Gaussian, generalized.
 The KL that the line search bounds, between two members of a family:
 ``torch.distributions.kl_divergence`` where torch has it for the pair (Gaussian, Cauchy,
 Laplace, Gumbel); otherwise (Student-t, logistic, generalized Gaussian) a deterministic
-quadrature of ``E_p[log p − log q]``: the trapezoid rule in ``t`` with ``ε = sinh t`` on 512
-nodes, accurate to about 1e-8 relative for the smooth families and about 1e-3 for the
-generalized Gaussian (whose log-density has a kink) at the KL sizes of a trust region, KL ≥
-1e-3 (tests compare it with ``scipy`` quadrature).
+quadrature of ``E_p[log p − log q]``: the trapezoid rule in ``t`` with ``ε = sinh t`` on
+``|t| ≤ 12`` with up to 512 nodes, widened (at the same node spacing) until the family's tail
+mass beyond ``sinh t`` is below :data:`KL_TAIL_MASS` — a Student-t with ν ≤ 2 has polynomial
+tails that ``|ε| ≤ sinh 12 ≈ 8·10⁴`` cuts (15% error at ν = 0.5). Accurate to about 1e-7
+relative for the smooth families and about 1e-3 for the generalized Gaussian (whose
+log-density has a kink) at the KL sizes of a trust region, KL ≥ 1e-3 (tests compare it with
+``scipy`` quadrature).
 """
 
 from __future__ import annotations
@@ -42,7 +45,11 @@ Array = NDArray[np.float64]
 QUADRATURE_NODES = 512
 #: rows per quadrature chunk, bounding the memory of the [nodes, rows, act_dim] evaluation
 QUADRATURE_ROWS = 2048
+#: the narrowest KL rule, |t| ≤ 12, on which the node counts of :data:`KL_NODE_COUNTS` are set
 QUADRATURE_RANGE = 12.0
+#: the standard density's mass beyond ±sinh t_max that a KL rule may leave out: the KL's
+#: relative truncation error is 10–20× this mass (measured for the Student-t, ν = 0.5 and 1)
+KL_TAIL_MASS = 1e-9
 FISHER_NODES = 6000
 FISHER_RANGE = 30.0
 
@@ -65,18 +72,49 @@ def _rule(family: Family, n: int, t_max: float) -> tuple[Array, Array]:
     return _sinh_rule(family.scipy_name, tuple(family.scipy_args), n, t_max)
 
 
+def kl_range(family: Family) -> float:
+    """The half-width ``t_max`` of the family's KL rule: :data:`QUADRATURE_RANGE`, or wider
+    where the standard density keeps more than :data:`KL_TAIL_MASS` beyond ``±sinh 12``
+    (a Student-t with ν below about 2: ν = 1 needs 21, ν = 0.5 needs 41)."""
+    return _tail_range(family.scipy_name, tuple(family.scipy_args))
+
+
+@functools.cache
+def _tail_range(scipy_name: str, scipy_args: tuple[float, ...]) -> float:
+    import scipy.stats
+
+    tail = float(getattr(scipy.stats, scipy_name)(*scipy_args).isf(KL_TAIL_MASS / 2.0))
+    if not np.isfinite(tail):
+        return QUADRATURE_RANGE
+    return max(QUADRATURE_RANGE, float(np.ceil(np.arcsinh(tail))))
+
+
+def _scaled_nodes(family: Family, nodes: int) -> int:
+    """``nodes`` counted on ``|t| ≤ 12``, scaled to the family's :func:`kl_range` at the same
+    spacing (and kept even, so no node falls on the centre)."""
+    t_max = kl_range(family)
+    if t_max == QUADRATURE_RANGE:
+        return nodes
+    return 2 * int(np.ceil(nodes * t_max / QUADRATURE_RANGE / 2.0))
+
+
+def _kl_rule(family: Family, nodes: int) -> tuple[Array, Array]:
+    return _rule(family, _scaled_nodes(family, nodes), kl_range(family))
+
+
 def quadrature_kl(
     family: Family, p: Distribution, q: Distribution, nodes: int | None = None
 ) -> torch.Tensor:
     """KL(p ‖ q) = E_ε[log p(μ_p + σ_p ε) − log q(μ_p + σ_p ε)] by the sinh-trapezoid rule
     (``p`` and ``q`` of ``family``, each with ``loc`` and ``scale``; ``nodes`` defaults to
-    the family's :func:`kl_nodes`).
+    the family's :func:`kl_nodes`; both counted on ``|t| ≤ 12`` and scaled to the family's
+    :func:`kl_range`).
 
     The first term is ``E[log f(ε)] − log σ_p`` for the family's standard density f, the same
     for every state: it is summed once over the nodes, so only ``log q`` is evaluated at the
     nodes of every state and action dimension."""
     n = nodes or kl_nodes(family)
-    eps, weight = _rule(family, n, QUADRATURE_RANGE)
+    eps, weight = _kl_rule(family, n)
     shape = (-1, *([1] * p.loc.dim()))
     points = p.loc + p.scale * torch.from_numpy(eps).view(shape)
     log_q = (q.log_prob(points) * torch.from_numpy(weight).view(shape)).sum(0)
@@ -91,7 +129,7 @@ def _mean_log_f(family: Family, nodes: int) -> float:
     once per family and rule (every line-search KL of every state uses it)."""
     key = (family.name, tuple(family.scipy_args), nodes)
     if key not in _MEAN_LOG_F:
-        eps, weight = _rule(family, nodes, QUADRATURE_RANGE)
+        eps, weight = _kl_rule(family, nodes)
         one = torch.ones(1, dtype=torch.float64)
         standard = family.distribution(0.0 * one, one)
         with torch.no_grad():
