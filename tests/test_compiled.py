@@ -9,6 +9,7 @@ from htspg import compiled
 from htspg.distributions import family_names, make_family
 from htspg.envs import TASKS, make_task
 from htspg.envs.base import BatchedTask
+from htspg.errors import HtspgError
 from htspg.estimators import random_horizon_gradient
 from htspg.policies import Policy, make_location
 from htspg.rollout import Batch, draw_noise, rollout
@@ -158,3 +159,42 @@ def test_an_unknown_backend_is_refused() -> None:
     xi = draw_noise(task, policy.family, [np.random.default_rng(0)], 2, gamma=0.9)
     with pytest.raises(ValueError, match="unknown rollout backend 'jax'"):
         rollout(task, policy, _theta(policy, 1), xi, "jax")
+
+
+def test_compiled_tanh_is_numpys_to_3_ulp_and_keeps_nan() -> None:
+    """The kernel's tanh: within 3 ulp of numpy's over the range a layer meets, ±1 past
+    ±20 and at ±∞, and NaN for NaN (a clamp that took NaN to 20 made it ±1)."""
+    import numba
+
+    tanh = numba.njit(error_model="numpy")(compiled.tanh)
+    x = np.concatenate([np.linspace(-25.0, 25.0, 20001), np.geomspace(1e-300, 1e-3, 200)])
+    got, expected = np.array([tanh(v) for v in x]), np.tanh(x)
+    ulp = np.spacing(np.abs(expected))
+    assert np.max(np.abs(got - expected) / np.where(ulp > 0, ulp, 1e-320)) <= 3
+    assert tanh(np.inf) == 1.0 and tanh(-np.inf) == -1.0
+    assert np.isnan(tanh(np.nan))
+
+
+def test_the_kernel_carries_a_nan_parameter_into_the_actions() -> None:
+    """An MLP with a NaN weight plays NaN actions through the compiled kernel (not the
+    ±1 of a saturated tanh), as through numpy."""
+    task = make_task("pmc")
+    policy = _policy(task, "cauchy", "mlp")
+    theta = _theta(policy, 1)
+    theta[0, 0] = np.nan
+    xi = draw_noise(task, policy.family, [np.random.default_rng(0)], 2, gamma=0.9)
+    action = compiled.play(task, policy, theta, xi)[1]
+    assert np.isnan(action).all()
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_a_rollout_refuses_parameters_that_are_not_finite(backend: str) -> None:
+    """A NaN or infinite θ stops the rollout with one line naming the seed and the entry."""
+    task = make_task("mario")
+    policy = _policy(task, "cauchy", "mlp")
+    theta = _theta(policy, 3)
+    theta[1, 7] = np.nan
+    theta[2, 0] = np.inf
+    xi = draw_noise(task, policy.family, [np.random.default_rng(s) for s in range(3)], 2, gamma=0.9)
+    with pytest.raises(HtspgError, match=r"not finite for seed index\(es\) \[1, 2\].*θ\[7\]"):
+        rollout(task, policy, theta, xi, backend)

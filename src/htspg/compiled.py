@@ -151,7 +151,7 @@ def _register() -> None:
 # that n·C1 is exact), expm1(r) by its Taylor series to r¹³/13! (|r| ≤ ln2/2: truncation
 # < 1e-17), expm1(y) = 2ⁿ expm1(r) + (2ⁿ − 1), tanh|x| = −expm1(y) / (2 + expm1(y)).
 # No branch or library call, so a layer's loop vectorizes: 2.4 ns per value instead of libm's
-# 6.9. Within 3 ulp of numpy's tanh (as is libm's; tests/test_compiled.py).
+# 6.9. Within 3 ulp of numpy's tanh (as is libm's), and NaN for NaN (tests/test_compiled.py).
 _LN2_HI, _LN2_LO, _LOG2_E = 0.693145751953125, 1.42860682030941723212e-6, 1.4426950408889634
 _C = [1.0 / math.factorial(k) for k in range(14)]
 _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:]
@@ -160,7 +160,9 @@ _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:]
 def tanh(x: float) -> float:
     """tanh(x) to within 3 ulp, in arithmetic a compiled loop vectorizes (see above)."""
     ax = math.fabs(x)
-    ax = ax if ax < 20.0 else 20.0  # tanh(20) is 1 in double precision
+    # tanh(20) is 1 in double precision; written so that a NaN passes (NaN > 20 is false)
+    # and comes out NaN, as numpy's tanh gives, not ±1
+    ax = 20.0 if ax > 20.0 else ax
     y = -2.0 * ax
     n = math.floor(y * _LOG2_E + 0.5)
     r = (y - n * _LN2_HI) - n * _LN2_LO

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from htspg import compiled
 from htspg.distributions import Family
 from htspg.envs.base import BatchedTask
+from htspg.errors import HtspgError
 from htspg.policies import Policy
 
 Array = NDArray[np.float64]
@@ -164,6 +165,23 @@ class Batch:
         return self.suffix_sums(discount ** self.t.astype(np.float64) * self.reward)
 
 
+def check_parameters(theta: Array) -> None:
+    """Refuse parameters ``theta[S, d]`` holding a NaN or an infinity, naming the seed
+    indices and the entries: no rollout evaluates them (the numpy path would carry NaN
+    actions into the dynamics, and a clipped or saturated NaN would look like an action)."""
+    bad = ~np.isfinite(theta)
+    if bad.any():
+        seeds = np.flatnonzero(bad.any(axis=1)).tolist()
+        entries = np.flatnonzero(bad[seeds[0]])
+        shown = ", ".join(str(i) for i in entries[:5]) + (", …" if len(entries) > 5 else "")
+        raise HtspgError(
+            f"policy parameters θ are not finite for seed index(es) {seeds} "
+            f"(seed index {seeds[0]}: {len(entries)} of {theta.shape[1]} entries, θ[{shown}]); "
+            "a diverged update (lower the step size, --lr) or a damaged parameter file "
+            "(train that seed again)"
+        )
+
+
 #: rollout backends: "compiled" (htspg.compiled, where it can run; else numpy), "numpy"
 BACKENDS = ("compiled", "numpy")
 
@@ -181,6 +199,7 @@ def rollout(
     installed, a task with a compiled form, a linear or MLP location), and through the numpy
     step loop otherwise; ``"numpy"`` always takes the numpy loop, the reference.
     """
+    check_parameters(theta)
     if backend == "compiled" and compiled.supports(task, policy):
         return _compiled_batch(task, xi, compiled.play(task, policy, theta, xi))
     if backend not in BACKENDS:
