@@ -493,15 +493,21 @@ SQUASH_IDS = [*CASE_IDS, "student-t-nu=0.5"]
 def test_squashed_log_prob_is_the_change_of_variables(name: str, params: dict[str, float]) -> None:
     """log π(a) for a = tanh(u) is scipy's log p(u) - log(1 - a²), and the derivative of the
     CDF P(tanh(u) ≤ a) = F(atanh a) taken by central differences; SB3's ε = 1e-6 shifts it by
-    exactly -Σ log((1 - a² + ε) / (1 - a²))."""
+    exactly -Σ log((1 - a² + ε) / (1 - a²)). (A family without a mean refuses ε = 0: there
+    the exact log π is SB3's less that shift.)"""
     family = make_family(name, **params)
     z = np.array([-2.5, -1.0, -0.3, 0.0, 0.4, 1.2, 2.5])
     loc, log_std = _params(batch=len(z))
     scale = log_std.exp().numpy()
     u = loc.numpy() + scale * np.stack([z, z[::-1], np.roll(z, 3)], axis=1)
     a = np.tanh(u)
-    exact = _squashed(family, loc, log_std, epsilon=0.0)
+    shift = -np.log((1 - a**2 + 1e-6) / (1 - a**2)).sum(axis=1)
+    sb3_form = _squashed(family, loc, log_std)
+    sb3_epsilon = sb3_form.log_prob(torch.from_numpy(a), torch.from_numpy(u)).numpy()
+    exact = _squashed(family, loc, log_std, epsilon=0.0) if _has_mean(family) else sb3_form
     ours = exact.log_prob(torch.from_numpy(a), torch.from_numpy(u)).numpy()
+    if not _has_mean(family):
+        ours = ours - shift
     references = [family.scipy(LOCS[d], scale[d]) for d in range(3)]
     formula = sum(references[d].logpdf(u[:, d]) - np.log1p(-(a[:, d] ** 2)) for d in range(3))
     # P(a in [tanh(u - δ), tanh(u + δ)]) / width: upper tails through sf and expit, so that
@@ -526,11 +532,9 @@ def test_squashed_log_prob_is_the_change_of_variables(name: str, params: dict[st
     np.testing.assert_allclose(ours, formula, rtol=1e-7, atol=1e-8)
     np.testing.assert_allclose(ours, numerical, rtol=1e-5, atol=1e-5)
     # without u, it is recovered as atanh(a) (clipped inside (-1, 1), as SB3 does)
-    from_actions = exact.log_prob(torch.from_numpy(a)).numpy()
-    np.testing.assert_allclose(from_actions, ours, rtol=1e-6, atol=1e-6)
-    sb3_epsilon = _squashed(family, loc, log_std).log_prob(torch.from_numpy(a), torch.from_numpy(u))
-    shift = -np.log((1 - a**2 + 1e-6) / (1 - a**2)).sum(axis=1)
-    np.testing.assert_allclose(sb3_epsilon.numpy() - ours, shift, rtol=1e-6, atol=1e-12)
+    from_actions = sb3_form.log_prob(torch.from_numpy(a)).numpy()
+    np.testing.assert_allclose(from_actions, sb3_epsilon, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(sb3_epsilon - ours, shift, rtol=1e-6, atol=1e-12)
 
 
 def test_squashed_gaussian_is_sb3s_squashed_diag_gaussian() -> None:
@@ -552,8 +556,21 @@ def test_squashed_gaussian_is_sb3s_squashed_diag_gaussian() -> None:
     assert ours.entropy() is None
 
 
-@pytest.mark.parametrize("epsilon", [1e-6, 0.0], ids=["sb3-epsilon", "exact"])
-@pytest.mark.parametrize(("name", "params"), SQUASH_CASES, ids=SQUASH_IDS)
+def _has_mean(family: Family) -> bool:
+    return math.isfinite(float(family.scipy().mean()))
+
+
+#: (epsilon, family, params): both forms for every family, the exact one (ε = 0) only for
+#: the families with a mean (the others refuse it)
+BOUNDS_CASES = [
+    pytest.param(epsilon, name, params, id=f"{form}-{case_id}")
+    for epsilon, form in ((1e-6, "sb3-epsilon"), (0.0, "exact"))
+    for (name, params), case_id in zip(SQUASH_CASES, SQUASH_IDS, strict=True)
+    if epsilon > 0 or _has_mean(make_family(name, **params))
+]
+
+
+@pytest.mark.parametrize(("epsilon", "name", "params"), BOUNDS_CASES)
 def test_squashed_samples_stay_in_bounds_and_never_nan(
     name: str, params: dict[str, float], epsilon: float
 ) -> None:
@@ -751,6 +768,38 @@ def test_sac_policy_rejects_what_it_cannot_do(
     with pytest.raises(HtspgError, match=message):
         HeavyTailedSACPolicy(observation_space, action_space, lambda _: 3e-4, **kwargs)
     assert (NU_MIN, NU_MAX) == (1.0, 100.0)
+
+
+@pytest.mark.parametrize(
+    ("family", "family_kwargs", "learn_nu", "named"),
+    [
+        ("cauchy", {}, False, "the cauchy family"),
+        ("student-t", {"nu": 1.0}, False, r"the student-t family \(nu=1\)"),
+        ("student-t", {"nu": 0.5}, False, r"the student-t family \(nu=0.5\)"),
+        ("student-t", {"nu": 3.0}, True, r"a learnable Student-t nu \(down to 1\)"),
+    ],
+)
+def test_an_exact_squashing_without_a_mean_is_refused(
+    family: str, family_kwargs: dict[str, float], learn_nu: bool, named: str
+) -> None:
+    """squash_epsilon=0 with a family whose E|u| is infinite (its squashed entropy is −∞) is
+    one clear error from the policy, the actor and the distribution alike; a Student-t with
+    ν = 2 and the Gaussian keep the exact form."""
+    observation_space, action_space = gym.spaces.Box(-1, 1, (2,)), gym.spaces.Box(-1, 1, (1,))
+    kwargs = {"family": family, "family_kwargs": family_kwargs, "learn_nu": learn_nu}
+    message = f"squash_epsilon=0 with {named}: the squashed entropy is -inf"
+    with pytest.raises(HtspgError, match=message):
+        HeavyTailedSACPolicy(
+            observation_space, action_space, lambda _: 3e-4, squash_epsilon=0.0, **kwargs
+        )
+    if not learn_nu:
+        with pytest.raises(HtspgError, match=message):
+            SquashedHeavyTailedDistribution(1, make_family(family, **family_kwargs), 0.0)
+    for fine in ("gaussian", "student-t"):
+        policy = HeavyTailedSACPolicy(
+            observation_space, action_space, lambda _: 3e-4, family=fine, squash_epsilon=0.0
+        )
+        assert policy.actor.action_dist.epsilon == 0.0
 
 
 def test_sac_with_use_sde_is_refused_at_construction() -> None:

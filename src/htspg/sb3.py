@@ -38,7 +38,9 @@ tanh change of variables, ``log π(a) = log p(u) - Σ log(1 - tanh(u)²)``, with
 ``log(1/ε)`` ≈ 13.8 nats a dimension when ``tanh`` saturates, which heavy tails do often
 (a Cauchy at σ = 1 puts 7% of its samples beyond ``|u| = 9``, where ``tanh(u)`` is ``±1`` in
 float32). ``squash_epsilon=0`` gives the exact correction in the overflow-free form
-``2 (log 2 - |u| - softplus(-2 |u|))``, finite for every finite ``u``.
+``2 (log 2 - |u| - softplus(-2 |u|))``, finite for every finite ``u``; it is refused for a
+family without a mean (Cauchy, Student-t with ν ≤ 1, a learnable ν), whose squashed entropy is
+−∞ (:func:`check_squash_epsilon`).
 With the ``gaussian`` family the policy is SB3's ``MlpPolicy`` exactly: same networks, same
 random draws, same losses.
 """
@@ -302,8 +304,7 @@ class SquashedHeavyTailedDistribution(HeavyTailedDistribution):
 
     def __init__(self, action_dim: int, family: Family, epsilon: float = 1e-6) -> None:
         super().__init__(action_dim, family)
-        if not epsilon >= 0:
-            raise HtspgError(f"squash_epsilon={epsilon} must be >= 0")
+        check_squash_epsilon(epsilon, family)
         self.epsilon = float(epsilon)
         self.pre_tanh: Tensor | None = None
         self.nu: Tensor | None = None
@@ -402,6 +403,30 @@ def _family_from_kwargs(
     return resolved
 
 
+def check_squash_epsilon(epsilon: float, family: Family, learn_nu: bool = False) -> None:
+    """Refuse a negative ``ε_sq``, and ``ε_sq = 0`` for a family without a mean (Cauchy,
+    Student-t with ν ≤ 1, or a learnable ν, which may reach :data:`NU_MIN` = 1): the squashed
+    entropy ``H(u) + E[log(1 − tanh(u)²)]`` is −∞ there, as ``log(1 − tanh²u) ≈ 2 log 2 − 2|u|``
+    and ``E|u| = ∞``, so SAC's sampled estimate ``−log π`` grows without bound with the batch
+    (and the automatic temperature chases it); ``ε_sq > 0`` bounds the term by ``log ε_sq``."""
+    if not epsilon >= 0:
+        raise HtspgError(f"squash_epsilon={epsilon} must be >= 0")
+    if epsilon > 0:
+        return
+    if learn_nu or not math.isfinite(float(family.scipy().mean())):
+        shape = ", ".join(f"{k}={v:g}" for k, v in family.params.items())
+        which = (
+            "a learnable Student-t nu (down to 1)"
+            if learn_nu
+            else f"the {family.name} family" + (f" ({shape})" if shape else "")
+        )
+        raise HtspgError(
+            f"squash_epsilon=0 with {which}: the squashed entropy is -inf for a family "
+            "without a mean, so SAC's entropy estimate drifts with the batch size; use "
+            "squash_epsilon > 0 (SB3's 1e-6, the default)"
+        )
+
+
 def _squashed_family(family: Family, learn_nu: bool, squash_epsilon: float) -> dict[str, Any]:
     """The keywords that rebuild a squashed family's actor or policy (saved with a model)."""
     return {
@@ -449,6 +474,7 @@ class HeavyTailedActor(Actor):
         if kwargs.get("use_sde"):
             raise HtspgError(_GSDE_MESSAGE.format("HeavyTailedActor"))
         resolved = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedActor")
+        check_squash_epsilon(squash_epsilon, resolved, learn_nu)
         super().__init__(*args, **kwargs)
         self.family = resolved
         self.learn_nu = bool(learn_nu)
@@ -514,10 +540,9 @@ class HeavyTailedSACPolicy(SACPolicy):
         **kwargs: Any,
     ) -> None:
         check_spaces("HeavyTailedSACPolicy", observation_space, action_space, kwargs)
-        if not squash_epsilon >= 0:
-            raise HtspgError(f"squash_epsilon={squash_epsilon} must be >= 0")
         # Set before SACPolicy.__init__, which calls _build and so make_actor.
         self.family = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedSACPolicy")
+        check_squash_epsilon(squash_epsilon, self.family, learn_nu)
         self.learn_nu = bool(learn_nu)
         self.squash_epsilon = float(squash_epsilon)
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
