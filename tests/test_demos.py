@@ -26,7 +26,7 @@ def _synthetic() -> Demonstrations:
         dense_reward=np.arange(n, dtype=np.float64),
         x_position=np.linspace(0, 3, n),
         episode_length=np.array([4, 3]),
-        provenance={"command": "htspg demos make --seed 0", "seed": 0},
+        provenance={"command": "htspg demonstrations make --seed 0", "seed": 0},
     )
 
 
@@ -50,7 +50,7 @@ def test_save_and_load_round_trip(tmp_path: Path) -> None:
 
 def test_missing_or_foreign_file_is_an_htspg_error(tmp_path: Path) -> None:
     """A missing file names the command that makes one; a foreign .npz is refused."""
-    with pytest.raises(HtspgError, match="demos make"):
+    with pytest.raises(HtspgError, match="htspg demonstrations make"):
         Demonstrations.load(tmp_path / "none.npz")
     np.savez(tmp_path / "other.npz", x=np.zeros(2))
     with pytest.raises(HtspgError, match="not a demonstrations file"):
@@ -94,7 +94,7 @@ def test_demos_show_prints_episodes_and_json(
     _synthetic().save(path)
     assert main(["demonstrations", "show", str(path)]) == 0
     text = capsys.readouterr().out
-    assert "2 episodes, 7 steps" in text and "htspg demos make --seed 0" in text
+    assert "2 episodes, 7 steps" in text and "htspg demonstrations make --seed 0" in text
     assert main(["demonstrations", "show", str(path), "--json"]) == 0
     obj = json.loads(capsys.readouterr().out)
     assert obj["episodes"] == 2 and obj["provenance"]["seed"] == 0
@@ -116,7 +116,26 @@ def test_shipped_demonstrations_load_with_provenance() -> None:
     assert demos.action.shape == (demos.episode_length.sum(), 3)
     assert np.abs(demos.action).max() <= 1.0
     p = demos.provenance
-    assert p["command"].startswith("htspg demos make")
     assert {"demonstrator", "versions", "mean_dense_return", "record_reset_seeds"} <= set(p)
     assert p["mean_dense_return"] == pytest.approx(demos.dense_return.mean())
-    assert json.loads(DEFAULT_PATH.with_suffix(".json").read_text()) == p
+    # the .json beside it is the file's provenance, with the command under its current name
+    side = json.loads(DEFAULT_PATH.with_suffix(".json").read_text())
+    assert p["command"] == "htspg demos make --seed 0"
+    assert side.pop("command") == "htspg demonstrations make --seed 0"
+    assert side.pop("command_as_run").startswith(p.pop("command"))
+    assert side == p
+    for command in ("htspg demonstrations make --seed 0", "htspg demos make --seed 0"):
+        assert build_parser().parse_args(command.split()[1:]).demonstrations_command == "make"
+
+
+def test_the_old_command_name_still_works_with_one_note(capsys: pytest.CaptureFixture) -> None:
+    """`htspg demos` (htspg 0.1's name) runs `htspg demonstrations` with one deprecation line
+    on stderr, and the help lists only the current name."""
+    assert main(["demonstrations", "show", "--json"]) == 0
+    current = capsys.readouterr()
+    assert main(["demos", "show", "--json"]) == 0
+    old = capsys.readouterr()
+    assert old.out == current.out and current.err == ""
+    assert old.err == "htspg: note: `htspg demos` is deprecated; it is `htspg demonstrations` now\n"
+    help_text = build_parser().format_help()
+    assert "demonstrations" in help_text and "demos" not in help_text

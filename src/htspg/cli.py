@@ -88,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
         _add_demonstrations,
     ):
         add(sub)
+    # the help lists the commands without the old names, which still parse
+    sub.metavar = "{" + ",".join(a.dest for a in sub._choices_actions) + "}"
     return parser
 
 
@@ -279,13 +281,24 @@ def _add_sweep(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
 
-def _add_demonstrations(sub: Any) -> None:
-    from htspg.demos import DEFAULT_PATH
+#: old command names kept as hidden aliases for a release: old name → the command's name
+RENAMED_COMMANDS = {"demos": "demonstrations"}
 
+
+def _add_demonstrations(sub: Any) -> None:
     d = sub.add_parser(
         "demonstrations",
         help="make or show the Sparse Hopper demonstrations (docs/design.md §5)",
     )
+    _add_demonstrations_commands(d)
+    # htspg 0.1's name: parsed the same, absent from the help (a parser given no help= is
+    # not listed)
+    _add_demonstrations_commands(sub.add_parser("demos"))
+
+
+def _add_demonstrations_commands(d: argparse.ArgumentParser) -> None:
+    from htspg.demos import DEFAULT_PATH
+
     ds = d.add_subparsers(dest="demonstrations_command", required=True)
     m = ds.add_parser(
         "make",
@@ -343,6 +356,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in RENAMED_COMMANDS:
+        new = RENAMED_COMMANDS[args.command]
+        print(
+            f"htspg: note: `htspg {args.command}` is deprecated; it is `htspg {new}` now",
+            file=sys.stderr,
+        )
+        args.command = new
     command = {
         "train": _train,
         "evaluate": _evaluate,
@@ -556,7 +576,9 @@ def _demonstrations(args: argparse.Namespace) -> int:
     from htspg.demos import Demonstrations, describe, make_demonstrations
 
     if args.demonstrations_command == "make":
-        command = " ".join(["htspg", *sys.argv[1:]]) if sys.argv[1:2] == [args.command] else ""
+        # the command as typed, under the command's current name
+        typed = sys.argv[1:2] in ([args.command], *([old] for old in RENAMED_COMMANDS))
+        command = " ".join(["htspg", args.command, *sys.argv[2:]]) if typed else ""
         names = ("seed", "max_steps", "target_return", "window", "episodes")
         values = {name: getattr(args, name) for name in names}
         demos = make_demonstrations(args.out, command=command, **values)

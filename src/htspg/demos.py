@@ -112,7 +112,9 @@ class Demonstrations:
         """Read a file written by :meth:`save`."""
         path = Path(path)
         if not path.exists():
-            raise HtspgError(f"no demonstrations at {path}; make them with `htspg demos make`")
+            raise HtspgError(
+                f"no demonstrations at {path}; make them with `htspg demonstrations make`"
+            )
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {name: data[name] for name in ARRAYS}
@@ -239,7 +241,7 @@ def make_demonstrations(
     demos = record(model, episodes, seed=10_000 + seed)
     provenance = {
         "command": command
-        or f"htspg demos make --seed {seed} --max-steps {max_steps} "
+        or f"htspg demonstrations make --seed {seed} --max-steps {max_steps} "
         f"--target-return {target_return:g} --window {window} --episodes {episodes}",
         "demonstrator": info,
         "record_env": "htspg/SparseHopper-v0 (Hopper-v5 dynamics), deterministic actions",
