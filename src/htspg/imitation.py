@@ -14,12 +14,16 @@ for ``patience`` steps (at most ``steps``), and the parameters with the best hel
 log-likelihood are kept. Episodes, not steps, are held out because the steps of one episode
 are nearly copies of their neighbours: a held-out step would be predicted by its neighbour in
 the fit, and the held-out score would only repeat the training score.
+
+The held-out score of such a fit is optimistic: its episodes chose the step kept. The honest
+one, :func:`unseen_quality`, re-runs the same rule with the last fitted episode left out too
+and scores that episode, which neither moved the parameters nor chose the step.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +84,11 @@ class CloneFit:
     train: FitQuality
     """the fit on the steps Adam saw"""
     holdout: FitQuality | None
-    """the fit on the held-out episodes (None: nothing held out)"""
+    """the fit on the held-out episodes, which chose the step kept (None: nothing held
+    out)"""
+    unseen: FitQuality | None = None
+    """:func:`unseen_quality`: the rule's score on an episode that chose nothing (None: not
+    measured, or too few episodes)"""
 
     def record(self, **settings: Any) -> dict[str, Any]:
         """A JSON-ready record of the fit, ``settings`` first."""
@@ -91,7 +99,12 @@ class CloneFit:
             "best_step": self.best_step,
             "train": vars(self.train),
             "holdout": held,
+            "unseen": None if self.unseen is None else vars(self.unseen),
         }
+
+    def with_unseen(self, unseen: FitQuality | None) -> CloneFit:
+        """This fit with its :func:`unseen_quality` recorded (its parameters unchanged)."""
+        return replace(self, unseen=unseen)
 
 
 def clone(
@@ -124,6 +137,46 @@ def clone(
     train = _quality(policy, theta, *train_set, [e for e in all_episodes if e not in held_out])
     held = None if held_set is None else _quality(policy, theta, *held_set, held_out)
     return CloneFit(theta, steps_run, best_step, train, held)
+
+
+def unseen_quality(
+    policy: Policy,
+    theta0: Array,
+    demos: Demonstrations,
+    steps: int,
+    holdout: float,
+    patience: int = 100,
+    lr: float = 1e-3,
+) -> FitQuality | None:
+    """An honest held-out score of :func:`clone`'s converged fit (``holdout`` > 0): the same
+    rule — Adam from ``theta0``, stopped on the same held-out episodes with the same
+    ``patience`` and cap — fitted without the last of its fitted episodes, then scored on that
+    episode, which neither moved the parameters nor chose the step kept. It measures the rule
+    on an unseen episode (with one episode fewer to fit), not the parameters :func:`clone`
+    keeps, which no episode of the file can score without bias. None without a held-out set
+    or with fewer than two fitted episodes."""
+    held_out = held_out_episodes(demos.episodes, holdout)
+    fitted = [e for e in range(demos.episodes) if e not in held_out]
+    if not held_out or len(fitted) < 2:
+        return None
+    unseen_episode = fitted[-1]
+    obs, action = _tensors(policy, demos)
+    episode = np.repeat(np.arange(demos.episodes), demos.episode_length)
+    fit_rows = torch.from_numpy(np.isin(episode, fitted[:-1]))
+    held_rows = torch.from_numpy(np.isin(episode, held_out))
+    unseen_rows = torch.from_numpy(episode == unseen_episode)
+    theta, _, _ = _adam_fit(
+        policy,
+        theta0,
+        (obs[fit_rows], action[fit_rows]),
+        (obs[held_rows], action[held_rows]),
+        steps,
+        patience,
+        lr,
+    )
+    if not np.all(np.isfinite(theta)):
+        raise HtspgError("behaviour cloning diverged; lower --bc-steps or raise --sigma")
+    return _quality(policy, theta, obs[unseen_rows], action[unseen_rows], [unseen_episode])
 
 
 def held_out_episodes(episodes: int, holdout: float) -> list[int]:

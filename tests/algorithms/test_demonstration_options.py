@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from dense_tasks import DenseReach
 
+from htspg import imitation
 from htspg.algorithms import HTSPG, LOGO, TRPO, Sampler
 from htspg.demos import Demonstrations
 from htspg.distributions import make_family
@@ -323,6 +324,31 @@ def test_the_converged_warm_start_keeps_the_best_held_out_parameters() -> None:
     assert record["best_step"] == fit.best_step and record["holdout"]["episodes"] == [2]
 
 
+def test_the_unseen_score_refits_without_the_last_fitted_episode() -> None:
+    """unseen_quality: the same rule fitted on episode 0, stopped on episode 2, scores episode
+    1, which chose nothing; the converged fit itself is not touched by it."""
+    task = DenseReach()
+    policy = _policy(task, learn_scale=False)
+    demos = _shifted_demonstrations()
+    theta0 = _theta0(policy, (0,))[0]
+    args = (policy, theta0, demos, 3000, 0.3, 25, 1e-2)
+    fit = clone(*args)
+    unseen = imitation.unseen_quality(*args)
+    assert unseen is not None and unseen.episodes == [1] and unseen.steps == 150
+    # the same rule on episodes 0 and 2 (its held-out one) gives the parameters it scored
+    refit = clone(policy, theta0, _episodes(demos, [0, 2]), 3000, 0.5, 25, 1e-2)
+    assert unseen.log_likelihood == demo_log_likelihood(policy, refit.theta, _episodes(demos, [1]))
+    recorded = fit.with_unseen(unseen)
+    np.testing.assert_array_equal(recorded.theta, fit.theta)
+    assert recorded.record()["unseen"] == vars(unseen)
+    assert {k: v for k, v in recorded.record().items() if k != "unseen"} == {
+        k: v for k, v in fit.record().items() if k != "unseen"
+    }
+    # nothing held out, or one fitted episode only: no unseen episode to score
+    assert imitation.unseen_quality(policy, theta0, demos, 300, 0.0) is None
+    assert imitation.unseen_quality(policy, theta0, _episodes(demos, [0, 2]), 300, 0.5) is None
+
+
 def test_bc_warm_start_to_convergence_is_recorded_and_is_iteration_0(tmp_path: Path) -> None:
     """`train` with ``bc_holdout`` writes each seed's fit to bc.json (the held-out episode,
     log-likelihoods, MSEs, steps run and kept), and iteration 0 of progress.csv is the
@@ -340,6 +366,7 @@ def test_bc_warm_start_to_convergence_is_recorded_and_is_iteration_0(tmp_path: P
     folder = next(tmp_path.rglob("seed_0"))
     record = json.loads((folder / "bc.json").read_text())
     assert record["holdout"]["episodes"] == [4] and record["train"]["episodes"] == [0, 1, 2, 3]
+    assert record["unseen"]["episodes"] == [3] and record["unseen"]["steps"] == 843
     assert (record["max_steps"], record["holdout"]["steps"]) == (60, 702)
     assert 0 <= record["best_step"] <= record["steps_run"] <= 60
     comp = build(config)

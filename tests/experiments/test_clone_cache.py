@@ -13,7 +13,7 @@ from htspg.experiments.config import TrainConfig, make_config
 from htspg.experiments.runner import build
 from htspg.experiments.store import read_progress
 from htspg.experiments.training import train
-from htspg.imitation import CloneFit, FitQuality, clone
+from htspg.imitation import CloneFit, FitQuality, clone, unseen_quality
 
 SMALL = dict(
     iterations=1, batch_size=1, hidden=(8,), eval_every=1, eval_episodes=1,
@@ -131,7 +131,8 @@ def test_runs_sharing_a_warm_start_fit_it_once_with_the_same_numbers(
 
 
 def test_the_cached_fit_is_the_fit(tmp_path: Path) -> None:
-    """What a run stores is :func:`clone`'s result for its θ0: nothing else is cached."""
+    """What a run stores is :func:`clone`'s result for its θ0, with the score of its rule on
+    an unseen episode (:func:`unseen_quality`): nothing else is cached."""
     config = make_config("hopper", "htspg", "cauchy", **SMALL)
     train(config, tmp_path, progress=False)
     stored = next((tmp_path / "hopper" / CACHE_FOLDER).glob("*.npz"))
@@ -139,7 +140,8 @@ def test_the_cached_fit_is_the_fit(tmp_path: Path) -> None:
     assert comp.demonstrations is not None
     seed = np.random.SeedSequence(0).spawn(6)[0]
     theta0 = comp.policy.initial_params(np.random.Generator(np.random.PCG64(seed)))
-    fit = clone(comp.policy, theta0, comp.demonstrations, 30, 0.2, 5)
+    args = (comp.policy, theta0, comp.demonstrations, 30, 0.2, 5)
+    fit = clone(*args).with_unseen(unseen_quality(*args))
     loaded = cached_fit(stored.parent, stored.stem, lambda: pytest.fail("not stored"))
     assert np.array_equal(loaded.theta, fit.theta) and loaded.record() == fit.record()
 

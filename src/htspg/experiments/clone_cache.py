@@ -159,13 +159,14 @@ def _load(path: Path, key: str) -> CloneFit:
     try:
         if meta["key"] != key:
             raise ValueError(f"it holds the fit {meta['key']}")
-        held = meta["holdout"]
+        held, unseen = meta["holdout"], meta.get("unseen")  # None: stored before it was
         return CloneFit(
             theta=arrays["theta"],
             steps_run=int(meta["steps_run"]),
             best_step=int(meta["best_step"]),
             train=FitQuality(**meta["train"]),
             holdout=None if held is None else FitQuality(**held),
+            unseen=None if unseen is None else FitQuality(**unseen),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise HtspgError(f"behaviour-cloning fit {path} is damaged ({exc})") from exc

@@ -59,7 +59,7 @@ from htspg.experiments.store import (
     write_progress,
 )
 from htspg.experiments.tensorboard import NoLog, TensorBoardLog, make_log
-from htspg.imitation import clone
+from htspg.imitation import clone, unseen_quality
 from htspg.policies import Policy
 
 CHECKPOINT_SECONDS = 30.0
@@ -259,12 +259,11 @@ def warm_start(
     assert demos is not None
     rows = np.zeros(len(demos.obs), dtype=np.int64)
     theta0 = comp.policy.observe(theta0[None], demos.obs, rows)[0]
+    fit_args = (comp.policy, theta0, demos, config.bc_steps, config.bc_holdout, config.bc_patience)
     fit = cached_fit(
         cache_folder(folder),
         fit_key(config, theta0, demos),
-        lambda: clone(
-            comp.policy, theta0, demos, config.bc_steps, config.bc_holdout, config.bc_patience
-        ),
+        lambda: clone(*fit_args).with_unseen(unseen_quality(*fit_args)),
     )
     settings = {
         "max_steps": config.bc_steps,
