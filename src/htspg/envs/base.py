@@ -21,6 +21,8 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from htspg.errors import HtspgError
+
 Array = NDArray[np.float64]
 
 
@@ -121,6 +123,8 @@ class BatchedTask(ABC):
         suite: the group of tasks a figure runs together (``"sparse-1d"``: the 1-D tasks the
             SB3 peers join as well; ``"mujoco"``); ``""`` (default): no group.
         renderable: ``htspg render`` can film it (needs a MuJoCo scene; default False).
+        :meth:`frame`: one copy's state as an RGB picture, what the task's Gymnasium face
+            returns under ``render_mode="rgb_array"`` (default: none, and that mode refused).
 
     Compiled form (optional; see :mod:`htspg.compiled`):
         step_row: the dynamics of one copy as a plain function the compiled rollout compiles,
@@ -295,6 +299,16 @@ class BatchedTask(ABC):
     def step(self, state: Array, action: Array) -> Transition:
         """One transition of ``n`` copies; ``action`` is ``[n, act_dim]`` and is clipped here."""
 
+    def frame(self, state: Array) -> NDArray[np.uint8] | None:
+        """One copy's ``state`` ``[state_dim]`` drawn as an RGB frame ``[H, W, 3]``
+        (:mod:`htspg.envs.drawing`); None: the task draws no frame."""
+        return None
+
+    @classmethod
+    def draws_frames(cls) -> bool:
+        """Whether the task overrides :meth:`frame`."""
+        return cls.frame is not BatchedTask.frame
+
     def row_params(self) -> Array:
         """The parameter vector :attr:`step_row` reads (default: none)."""
         return np.empty(0)
@@ -337,6 +351,28 @@ def task_spaces(task: BatchedTask) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     return observation, action
 
 
+#: the render modes of the batched tasks' Gymnasium faces (besides None: no rendering)
+RENDER_MODES = ("rgb_array",)
+
+
+def check_render_mode(owner: str, render_mode: str | None, task: BatchedTask) -> str | None:
+    """``render_mode`` if ``owner`` (an env class name) can honour it for ``task``: None, or
+    ``"rgb_array"`` for a task that draws frames; else one clear error."""
+    if render_mode is None:
+        return None
+    if render_mode not in RENDER_MODES:
+        raise HtspgError(
+            f"{owner}: render_mode={render_mode!r} is not supported; allowed: None, "
+            + ", ".join(repr(m) for m in RENDER_MODES)
+        )
+    if not task.draws_frames():
+        raise HtspgError(
+            f"{owner}: task {task.name!r} draws no frame, so render_mode={render_mode!r} "
+            "cannot be honoured; leave render_mode at None"
+        )
+    return render_mode
+
+
 class SparseTask1D(BatchedTask):
     """A task of the ``sparse-1d`` suite: cheap batched dynamics that the SB3 peers join too,
     trained by default as the ``sparse-1d`` figure trains it (its step budget and tuned
@@ -353,14 +389,18 @@ class BatchedTaskEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     A task's Gymnasium face is a subclass naming the task in ``task_class``; its keyword
     arguments are the task's parameters (``gymnasium.make(env_id, start=0.5)``), so the face
-    never repeats them.
+    never repeats them, and Gymnasium's ``render_mode``: None (default) or ``"rgb_array"``,
+    under which :meth:`render` returns the task's :meth:`~BatchedTask.frame` of the current
+    state.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 30}
     #: the task a subclass runs, built from the keyword arguments
     task_class: ClassVar[type[BatchedTask]]
 
-    def __init__(self, task: BatchedTask | None = None, **params: Any) -> None:
+    def __init__(
+        self, task: BatchedTask | None = None, render_mode: str | None = None, **params: Any
+    ) -> None:
         if task is None:
             task = self.task_class(**params)
         elif not isinstance(task, BatchedTask):
@@ -368,8 +408,18 @@ class BatchedTaskEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         elif params:
             raise TypeError(f"pass either a task or its parameters, not both: {sorted(params)}")
         self.task = task
+        self.render_mode = check_render_mode(type(self).__name__, render_mode, task)
         self.observation_space, self.action_space = task_spaces(task)
         self._state: Array | None = None
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The current state as an RGB frame under ``render_mode="rgb_array"``; None
+        without a render mode."""
+        if self.render_mode is None:
+            return None
+        if self._state is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        return self.task.frame(self._state[0])
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

@@ -16,8 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from htspg.envs.base import Array, BatchedTask, BatchedTaskEnv, Transition, float_field
+from htspg.envs.drawing import AGENT, GOAL, TRACK, Canvas
 
 MIN_POSITION = -1.2
 MAX_POSITION = 0.6
@@ -88,6 +90,23 @@ class GymMountainCar(BatchedTask):
         done = (next_state[:, 0] >= GOAL_POSITION) & (next_state[:, 1] >= self.params.goal_velocity)
         reward = GOAL_REWARD * done - ACTION_COST * force**2
         return Transition(next_state, reward, done, {"flag": done.astype(np.float64)})
+
+    def frame(self, state: Array) -> NDArray[np.uint8]:
+        """The hill over [-1.2, 0.6], the flag at x = 0.45 and the car."""
+        canvas = Canvas((MIN_POSITION, MAX_POSITION), (0.0, 1.15))
+        x = np.linspace(MIN_POSITION, MAX_POSITION, 300)
+        canvas.curve(x, hill(x), TRACK)
+        top = float(hill(np.array(GOAL_POSITION)))
+        canvas.curve([GOAL_POSITION, GOAL_POSITION], [top, top + 0.12], TRACK, thickness=2)
+        canvas.disc(GOAL_POSITION, top + 0.12, 6, GOAL)
+        position = float(state[0])
+        canvas.disc(position, float(hill(np.array(position))), 8, AGENT)
+        return canvas.pixels
+
+
+def hill(x: Array) -> Array:
+    """The track's height at x, as Gymnasium draws it: 0.45 sin 3x + 0.55."""
+    return np.sin(3 * x) * 0.45 + 0.55
 
 
 class GymMountainCarEnv(BatchedTaskEnv):

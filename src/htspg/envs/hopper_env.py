@@ -14,6 +14,7 @@ from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from numpy.typing import NDArray
 
 from htspg.envs.hopper_params import SPARSE_THRESHOLD, SparseHopperParams
+from htspg.errors import HtspgError
 
 
 class SparseHopperEnv(HopperEnv):
@@ -35,9 +36,22 @@ class SparseHopperEnv(HopperEnv):
         # the task's parameters are validated once, by SparseHopperParams; the other kwargs
         # are Hopper-v5's own (render_mode, width, camera_name, ...)
         params = SparseHopperParams(threshold=threshold)
+        mode, modes = kwargs.get("render_mode"), HopperEnv.metadata["render_modes"]
+        if mode is not None and mode not in modes:
+            raise HtspgError(
+                f"SparseHopperEnv: render_mode={mode!r} is not supported; allowed: None, "
+                + ", ".join(repr(m) for m in modes)
+            )
         super().__init__(**kwargs)
         utils.EzPickle.__init__(self, threshold, **kwargs)
         self.threshold = params.threshold
+
+    def render(self) -> Any:
+        """Hopper-v5's frame under a render mode; None without one (as the 1-D tasks, where
+        Hopper-v5 raises)."""
+        if self.render_mode is None:
+            return None
+        return super().render()
 
     def step(
         self, action: NDArray[np.float64]

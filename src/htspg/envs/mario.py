@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from htspg.envs.base import (
     Array,
@@ -14,6 +15,7 @@ from htspg.envs.base import (
     compilable,
     float_field,
 )
+from htspg.envs.drawing import AGENT, GOAL, TRACK, Canvas
 
 
 @compilable
@@ -81,6 +83,16 @@ class Mario1D(SparseTask1D):
         """Move by the clipped action; the coin pays 1 when the move would cross 0."""
         next_s, reward, terminated = transition(state[:, 0], self.clip_action(action)[:, 0])
         return Transition(next_s[:, None], reward, terminated, {"coin": reward})
+
+    def frame(self, state: Array) -> NDArray[np.uint8]:
+        """The track [0, 1], the coin at 0, a tick at the start and the agent."""
+        canvas = Canvas((-0.05, 1.05), (-0.5, 0.5))
+        canvas.curve([0.0, 1.0], [0.0, 0.0], TRACK)
+        start = self.params.start
+        canvas.curve([start, start], [-0.06, 0.06], TRACK, thickness=2)
+        canvas.disc(0.0, 0.0, 10, GOAL)
+        canvas.disc(float(state[0]), 0.0, 7, AGENT)
+        return canvas.pixels
 
 
 class Mario1DEnv(BatchedTaskEnv):

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from htspg.envs.base import (
     Array,
@@ -15,6 +16,7 @@ from htspg.envs.base import (
     compilable,
     float_field,
 )
+from htspg.envs.drawing import AGENT, GOAL, TRACK, TRAP, Canvas
 
 NEAR_GOAL_HEIGHT = 5.481
 FAR_GOAL_HEIGHT = 124.0
@@ -127,6 +129,21 @@ class PathologicalMountainCar(SparseTask1D):
         next_s, reward, terminated, far, near = transition(state[:, 0], a, self.params.action_cost)
         events = {"far_goal": far, "near_goal": near}
         return Transition(next_s[:, None], reward, terminated, events)
+
+    def frame(self, state: Array) -> NDArray[np.uint8]:
+        """The hill f(s) over [-4, 3.709], the far goal (500) and the near one (10) where f
+        reaches their heights, and the agent on the hill."""
+        canvas = Canvas((-4.2, 3.9), (-12.0, 132.0))
+        s = np.linspace(-4.0, 3.709, 400)
+        canvas.curve(s, height(s), TRACK)
+        for goal, color in ((FAR_GOAL_HEIGHT, GOAL), (NEAR_GOAL_HEIGHT, TRAP)):
+            # real roots of -s³ + 4s² - 4 - goal inside the track
+            for root in np.roots([-1.0, 4.0, 0.0, -4.0 - goal]):
+                if abs(root.imag) < 1e-6 and -4.0 - 1e-9 <= root.real <= 3.709:
+                    canvas.disc(root.real, goal, 8, color)
+        x = float(state[0])
+        canvas.disc(x, float(height(np.array(x))), 6, AGENT)
+        return canvas.pixels
 
     def row_params(self) -> Array:
         """The parameters :func:`step_row` reads: the action cost."""

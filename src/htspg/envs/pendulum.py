@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from htspg.envs.base import (
     Array,
@@ -15,6 +16,7 @@ from htspg.envs.base import (
     compilable,
     float_field,
 )
+from htspg.envs.drawing import AGENT, BAND, HEIGHT, TRACK, WIDTH, Canvas
 
 MAX_SPEED = 8.0
 MAX_TORQUE = 2.0
@@ -131,6 +133,22 @@ class SparsePendulum(SparseTask1D):
         return Transition(
             np.stack([new_th, new_thdot], axis=1), reward, terminated, {"upright": reward}
         )
+
+    def frame(self, state: Array) -> NDArray[np.uint8]:
+        """The pendulum from its pivot, θ = 0 pointing up (drawn as Gymnasium draws
+        Pendulum-v1), over the band of angles that pay (±``angle_limit_deg``)."""
+        margin, reach = 24, 1.25
+        # the same scale on both axes: the wider frame shows more x
+        wide = reach * (WIDTH - 2 * margin) / (HEIGHT - 2 * margin)
+        canvas = Canvas((-wide, wide), (-reach, reach), margin)
+        limit = np.deg2rad(self.params.angle_limit_deg)
+        for angle in np.linspace(-limit, limit, 9):
+            canvas.curve([0.0, -np.sin(angle)], [0.0, np.cos(angle)], BAND, thickness=5)
+        th = float(state[0])
+        canvas.curve([0.0, -LENGTH * np.sin(th)], [0.0, LENGTH * np.cos(th)], TRACK, thickness=7)
+        canvas.disc(-LENGTH * np.sin(th), LENGTH * np.cos(th), 9, AGENT)
+        canvas.disc(0.0, 0.0, 5, TRACK)
+        return canvas.pixels
 
     def row_params(self) -> Array:
         """The parameters :func:`transition` reads: g, the angle limit in radians and the

@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from htspg.envs.base import BatchedTask, task_spaces
+from htspg.envs.base import RENDER_MODES, BatchedTask, check_render_mode, task_spaces
 
 #: entry-point attribute name → the task class it runs (filled by :func:`vector_entry_point`)
 _ENTRY_TASKS: dict[str, type[BatchedTask]] = {}
@@ -47,11 +47,14 @@ class BatchedVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             task's ``max_episode_steps``, as ``gymnasium.make`` uses the registered limit.
         autoreset_mode: Gymnasium's :class:`~gymnasium.vector.AutoresetMode` (or its value);
             ``NEXT_STEP`` (default), as ``SyncVectorEnv``.
+        render_mode: None (default) or ``"rgb_array"``: :meth:`render` returns every copy's
+            frame, as ``SyncVectorEnv`` returns its sub-envs'.
         **params: the task's parameters, for ``task_class``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "render_modes": [],
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 30,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
     #: the task a subclass runs, built from the keyword arguments
@@ -64,9 +67,11 @@ class BatchedVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         task: BatchedTask | None = None,
         max_episode_steps: int | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
         **params: Any,
     ) -> None:
         self.task = _resolve_task(type(self), task, params)
+        self.render_mode = check_render_mode(type(self).__name__, render_mode, self.task)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, not {num_envs!r}")
         limit = self.task.max_episode_steps if max_episode_steps is None else max_episode_steps
@@ -124,6 +129,14 @@ class BatchedVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         self._restart(mask)
         self._started = True
         return self._observe(), {}
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """Every copy's current frame under ``render_mode="rgb_array"``; None without one."""
+        if self.render_mode is None:
+            return None
+        if not self._started:
+            raise ResetNeeded("Cannot call env.render() before calling env.reset()")
+        return tuple(self.task.frame(row) for row in self._state)  # type: ignore[misc]
 
     def step(
         self, actions: NDArray[Any]
