@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-slow lint bench render-deps clean
+.PHONY: demo test test-slow lint bench render-deps reproduce-env clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -14,6 +14,14 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	touch $(STAMP)
+
+# The exact package versions of constraints-reproduce.txt instead of the library's loose
+# ranges, for `htspg reproduce` to give the docs' numbers seed for seed
+# (docs/reproducibility.md); run it on a fresh venv, or after `make clean`.
+reproduce-env: $(BIN)/python pyproject.toml constraints.txt constraints-reproduce.txt
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -c constraints-reproduce.txt -e ".[dev]"
 	touch $(STAMP)
 
 # The quick versions of the paper's 1-D figures (10 seeds, a quarter of the step budget),

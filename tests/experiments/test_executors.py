@@ -427,3 +427,7 @@ def test_run_figure_through_a_process_pool_matches_in_process(tmp_path: Path) ->
     )
     assert _drop_wall(pooled) == _drop_wall(alone)
     assert (tmp_path / "pool" / "tiny.png").exists()
+    # the figure's record says which package versions made its 4 seed folders
+    from htspg.versions import package_versions
+
+    assert alone["versions"] == [{"versions": package_versions(), "seed_folders": 4}]

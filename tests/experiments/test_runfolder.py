@@ -14,6 +14,7 @@ from htspg.errors import HtspgError
 from htspg.experiments import runfolder
 from htspg.experiments.config import make_config
 from htspg.experiments.training import train
+from htspg.versions import package_versions
 
 #: a config.json written by htspg 0.1 (flat: every algorithm's hyperparameters at the top)
 FLAT = Path(__file__).with_name("flat_config_0.1.json")
@@ -110,3 +111,44 @@ def test_peers_progress_columns_are_the_runners_without_what_sb3_lacks() -> None
     assert [c for c in native if c in peer] == peer
     assert {"grad_norm", "success_rate", "near_goal_rate"} <= set(native) - set(peer)
     assert "eval_near_goal_rate" in peer
+
+
+def test_a_run_records_its_package_versions_outside_its_identity(tmp_path: Path) -> None:
+    """config.json records the package versions it trained with; they enter neither the
+    config read back, nor its fingerprint, nor the folder's name, so a folder written before
+    versions were recorded resumes, and one trained under other versions resumes too, with
+    those kept as earlier_versions; a figure's results gather them."""
+    config = make_config("mario", "htspg", "cauchy", **{**TINY, "checkpoint_every": 1})
+    train(config, tmp_path, progress=False)
+    folder = runfolder.run_dir(tmp_path, "mario", "htspg", "cauchy", 0)
+    assert folder == runfolder.config_dir(tmp_path, config) / "seed_0"
+    path = folder / "config.json"
+    written = json.loads(path.read_text())
+    assert written["versions"] == package_versions() and "earlier_versions" not in written
+    assert runfolder.read_config(folder).fingerprint() == config.fingerprint()
+    # as written before versions were recorded: it still resumes, and records them now
+    (folder / "summary.json").unlink()
+    del written["versions"]
+    path.write_text(json.dumps(written))
+    longer = make_config("mario", "htspg", "cauchy", **{**TINY, "iterations": 4})
+    train(longer, tmp_path, progress=False)
+    again = json.loads(path.read_text())
+    assert again["versions"] == package_versions() and "earlier_versions" not in again
+    # trained so far under other versions: it resumes, and they are kept
+    (folder / "summary.json").unlink()
+    again["versions"] = {"numpy": "1.0.0"}
+    path.write_text(json.dumps(again))
+    rows = (folder / "progress.csv").read_text().splitlines()
+    longest = make_config("mario", "htspg", "cauchy", **{**TINY, "iterations": 5})
+    train(longest, tmp_path, progress=False)
+    # resumed, not restarted: the rows so far are kept and one more follows
+    after = (folder / "progress.csv").read_text().splitlines()
+    assert after[: len(rows)] == rows and len(after) == len(rows) + 1
+    last = json.loads(path.read_text())
+    assert last["earlier_versions"] == [{"numpy": "1.0.0"}]
+    assert last["versions"] == package_versions()
+    groups = runfolder.recorded_versions([folder.parent, tmp_path / "nothing-here"])
+    assert groups == [
+        {"versions": {"numpy": "1.0.0"}, "seed_folders": 1},
+        {"versions": package_versions(), "seed_folders": 1},
+    ]

@@ -19,7 +19,7 @@ from htspg.experiments.curves import SeedCurves, load_curves
 from htspg.experiments.executors import Executor, InProcessExecutor
 from htspg.experiments.grid import Job, split_jobs
 from htspg.experiments.hopper_report import hopper_outputs
-from htspg.experiments.runfolder import config_dir
+from htspg.experiments.runfolder import config_dir, recorded_versions
 from htspg.experiments.store import write_json
 from htspg.plots import Panel, plot_learning_curves, results_table, write_table
 from htspg.stats import late_fluctuation, mean_interval, seed_fraction, steps_to_threshold
@@ -166,6 +166,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     metric_folders: dict[str, dict[str, Path]] = {}
     traps: dict[str, str] = {}  # summary key → table heading, of the tasks' traps
     compared: list[Compared] = []
+    folders: list[Path] = []
     results: dict[str, Any] = {
         "figure": figure.name,
         "description": figure.description,
@@ -174,6 +175,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     for entry in figure.entries:
         config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
         folder = config_dir(out / "runs", config)
+        folders.append(folder)
         curves = load_curves(folder, entry.display())
         panel = entry.panel or config.env
         panels.setdefault(panel, []).append(curves)
@@ -189,6 +191,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         results["entries"].append(
             _entry_results(entry, config, panel, curves, figure.threshold, trap)
         )
+    # which package versions made the figure's seeds (htspg.versions)
+    results["versions"] = recorded_versions(folders)
     figure_panels = [task_panel(p, panel_envs[p], curves) for p, curves in panels.items()]
     plot_learning_curves(figure_panels, out / f"{figure.name}.png")
     body = results_table(figure_panels, figure.threshold, traps)

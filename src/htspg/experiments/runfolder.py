@@ -2,7 +2,8 @@
 
 One seed's run lives in ``OUT/<env>/<algo>-<policy>[-<tag>]/seed_<k>/``: ``config.json``
 (the run-level values, the algorithm's and the family's parameters nested, the task's
-parameters, the number of policy parameters and the htspg version), ``progress.csv`` (one
+parameters, the number of policy parameters, the htspg version and the versions of the
+packages that decide the numbers, :mod:`htspg.versions`), ``progress.csv`` (one
 row an iteration), ``summary.json`` (the final policy's evaluation) and, for htspg's own
 algorithms, ``checkpoint.npz``. The native runner and the Stable-Baselines3 trainer write
 them through this module; ``evaluate``, ``plot``, ``render`` and a sweep's "already finished"
@@ -48,6 +49,7 @@ from htspg.experiments.store import (
 )
 from htspg.params import params_of
 from htspg.policies import Policy
+from htspg.versions import package_versions
 
 #: each seed's random streams, spawned in this order from ``SeedSequence(seed)``: the initial
 #: parameters, training, the periodic evaluations, the final evaluation, then the periodic and
@@ -59,7 +61,7 @@ STREAMS = ("init", "train", "eval", "final", "eval_det", "final_det")
 #: periodic, final
 MODE_STREAMS = {"": ("eval", "final"), "det_": ("eval_det", "final_det")}
 #: ``config.json`` keys that describe the run folder rather than configure the run
-RECORD_KEYS = ("seed", "task", "num_params", "htspg_version")
+RECORD_KEYS = ("seed", "task", "num_params", "htspg_version", "versions", "earlier_versions")
 #: keys of the flat config.json written before the nested parameters (htspg 0.1), renamed
 OLD_NAMES = {"demos": "demonstrations"}
 #: progress columns a Stable-Baselines3 peer has no value for: SB3 reports no per-iteration
@@ -211,16 +213,69 @@ def main_thread_ended(pid: int) -> bool:
 def write_config(
     folder: Path, config: TrainConfig, seed: int, task: BatchedTask, num_params: int
 ) -> None:
-    """``config.json`` of one seed: the config without its seed list, plus the record."""
+    """``config.json`` of one seed: the config without its seed list, plus the record — among
+    it the package versions of this process (:func:`htspg.versions.package_versions`), and,
+    when the seed was trained before under other versions (a resumed run), those too, under
+    ``earlier_versions``. None of the record enters the fingerprint or the folder's name."""
     d = config.to_json()
     d.pop("seeds")
+    versions = package_versions()
     record = {
         "seed": seed,
         "task": {"id": task.env_id, **task.config()},
         "num_params": int(num_params),
         "htspg_version": __version__,
+        "versions": versions,
     }
+    earlier = _earlier_versions(folder / "config.json", versions)
+    if earlier:
+        record["earlier_versions"] = earlier
     write_json(folder / "config.json", {**d, **record})
+
+
+def _earlier_versions(path: Path, current: dict[str, str]) -> list[dict[str, str]]:
+    """The version sets an existing ``config.json`` recorded that differ from ``current``
+    (none for a new folder, one written before versions were recorded, or one unreadable)."""
+    try:
+        old = read_json(path) if path.exists() else {}
+    except HtspgError:
+        return []
+    if not isinstance(old, dict):
+        return []
+    sets = [*old.get("earlier_versions", []), old.get("versions")]
+    kept: list[dict[str, str]] = []
+    for entry in sets:
+        if isinstance(entry, dict) and entry and entry != current and entry not in kept:
+            kept.append(entry)
+    return kept
+
+
+def recorded_versions(folders: Iterable[Path]) -> list[dict[str, Any]]:
+    """The package versions the seed folders under the configuration ``folders`` recorded:
+    each distinct set with the number of seed folders that trained under it (a resumed seed
+    counts under every set it met), and ``{"versions": None, ...}`` for the seeds that
+    recorded none (trained before runs recorded them)."""
+    groups: list[dict[str, Any]] = []
+    for folder in folders:
+        try:
+            seeds = seed_dirs(folder)
+        except HtspgError:  # no seed folder there
+            continue
+        for seed in seeds:
+            try:
+                raw = read_json(seed / "config.json")
+            except HtspgError:
+                raw = {}
+            raw = raw if isinstance(raw, dict) else {}
+            sets = [*raw.get("earlier_versions", []), raw.get("versions")]
+            sets = [s for s in sets if isinstance(s, dict) and s] or [None]
+            for versions in sets:
+                group = next((g for g in groups if g["versions"] == versions), None)
+                if group is None:
+                    group = {"versions": versions, "seed_folders": 0}
+                    groups.append(group)
+                group["seed_folders"] += 1
+    return groups
 
 
 def config_from_json(raw: dict[str, Any]) -> TrainConfig:
