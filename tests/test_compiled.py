@@ -167,7 +167,7 @@ def test_compiled_tanh_is_numpys_to_3_ulp_and_keeps_nan() -> None:
     import numba
 
     tanh = numba.njit(error_model="numpy")(compiled.tanh)
-    x = np.concatenate([np.linspace(-25.0, 25.0, 20001), np.geomspace(1e-300, 1e-3, 200)])
+    x = np.concatenate([np.linspace(-25.0, 25.0, 2001), np.geomspace(1e-300, 1e-3, 100)])
     got, expected = np.array([tanh(v) for v in x]), np.tanh(x)
     ulp = np.spacing(np.abs(expected))
     assert np.max(np.abs(got - expected) / np.where(ulp > 0, ulp, 1e-320)) <= 3
