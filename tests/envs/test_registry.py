@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
 from htspg.distributions import family_names, family_params
@@ -98,6 +97,12 @@ def check_params(name: str) -> None:
         cls.config_extras
     )
     json.dumps(config)  # run folders write it as JSON
+    if not dataclasses.fields(cls.Params):  # a task as shipped elsewhere: nothing to set
+        with pytest.raises(ValueError, match="no parameter nope; allowed: none"):
+            make_task(name, nope=1.0)
+        with pytest.raises((TypeError, ValueError)):
+            gym.make(cls.env_id, nope=1.0)
+        return
     field = dataclasses.fields(cls.Params)[0]
     with pytest.raises(dataclasses.FrozenInstanceError):
         setattr(task.params, field.name, getattr(task.params, field.name))
@@ -135,7 +140,7 @@ def check_forms_agree(name: str, seed: int) -> None:
     task = make_task(name)
     env = gym.make(task.env_id)
     obs, _ = env.reset(seed=seed)
-    state = task.initial_state(seeding.np_random(seed)[0], 1)
+    state = task.initial_state(task.face_rng(seed), 1)
     assert state.shape == (1, task.state_dim)
     np.testing.assert_allclose(obs, task.observe(state)[0], rtol=0, atol=1e-6)
     steps = min(STEPS, task.max_episode_steps)

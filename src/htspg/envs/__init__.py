@@ -23,6 +23,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from htspg.envs.ball_in_cup import BallInCupCatch
 from htspg.envs.base import BatchedTask, BatchedTaskEnv, Transition
 from htspg.envs.gym_mountain_car import GymMountainCar
 from htspg.envs.hopper import SparseHopper
@@ -114,13 +115,21 @@ def make_task(name: str, **kwargs: Any) -> BatchedTask:
     return TASKS[canonical_env_name(name)](**kwargs)
 
 
-for _task in (Mario1D, PathologicalMountainCar, SparsePendulum, SparseHopper, GymMountainCar):
+for _task in (
+    Mario1D,
+    PathologicalMountainCar,
+    SparsePendulum,
+    SparseHopper,
+    GymMountainCar,
+    BallInCupCatch,
+):
     register_task(_task)
 del _task
 
 __all__ = [
     "ENV_IDS",
     "TASKS",
+    "BallInCupCatch",
     "BatchedTask",
     "BatchedTaskEnv",
     "GymMountainCar",

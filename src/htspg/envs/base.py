@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
@@ -100,7 +101,8 @@ class BatchedTask(ABC):
             where the dynamics come from (default: none).
 
     Spaces and dynamics (see :meth:`initial_state`, :meth:`observe`, :meth:`step`):
-        state_dim, observation_low, observation_high, action_low, action_high.
+        state_dim, observation_low, observation_high, action_low, action_high;
+        :meth:`face_rng` relates ``initial_state`` to the face's seeded ``reset``.
 
     Outcomes:
         event_reduce: per event name, how an episode's per-step indicators reduce to one
@@ -286,6 +288,14 @@ class BatchedTask(ABC):
     @abstractmethod
     def initial_state(self, rng: np.random.Generator, n: int) -> Array:
         """Draw ``n`` initial states, shape ``[n, state_dim]``, using only ``rng``."""
+
+    @staticmethod
+    def face_rng(seed: int) -> np.random.Generator:
+        """The generator with which ``initial_state(rng, 1)`` draws the state the Gymnasium
+        face starts from after ``reset(seed=seed)``: by default Gymnasium's
+        ``np_random(seed)``, the face's own ``self.np_random``; a face seeded otherwise (a
+        wrapped foreign environment) overrides this."""
+        return seeding.np_random(seed)[0]
 
     def observe(self, state: Array) -> Array:
         """Observations of states ``[n, state_dim]`` as ``[n, obs_dim]``."""
