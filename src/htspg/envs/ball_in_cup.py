@@ -113,7 +113,7 @@ class BallInCupCatch(BatchedTask):
     success_event = "in_cup"
     title = "ball_in_cup-catch (DMC)"
     success_label = "steps with the ball in the cup (return / 1000)"
-    # 10⁵ environment steps a seed: where SAC is near its plateau in published runs
+    # environment steps per seed (all batches) a figure gives the task
     budget = 100_000
     suite = "dmc"
     #: the environment the SB3 peers train on: the face, Shimmy's env flattened
@@ -183,8 +183,10 @@ class BallInCupCatch(BatchedTask):
         action = self.clip_action(action)
         state = np.ascontiguousarray(state, dtype=np.float64)
         next_state = np.empty_like(state)
-        offset = np.empty((len(state), 2))
-        warnings = [w.number for w in data.warning]
+        target, ball = np.empty((len(state), 3)), np.empty((len(state), 3))
+        # MuJoCo resets the data of an unstable copy, its warning counters too, and counts
+        # the warning once more: a count compared to its value before could stay equal
+        data.warning.number[:] = 0
         substeps = self.n_sub_steps - 1
         for i in range(len(state)):
             mj.mj_setState(model, data, state[i], spec)
@@ -195,18 +197,19 @@ class BallInCupCatch(BatchedTask):
                 mj.mj_step(model, data, substeps)
             mj.mj_step1(model, data)
             mj.mj_getState(model, data, next_state[i], spec)
-            offset[i] = data.site_xpos[self._target, [0, 2]] - data.xpos[self._ball, [0, 2]]
-        self._check_warnings(warnings)
+            target[i], ball[i] = data.site_xpos[self._target], data.xpos[self._ball]
+        self._check_warnings()
+        offset = target[:, [0, 2]] - ball[:, [0, 2]]  # in_target's ball_to_target
         in_cup = np.all(np.abs(offset) < self._bound, axis=1).astype(np.float64)
         return Transition(next_state, in_cup, np.zeros(len(state), bool), {"in_cup": in_cup})
 
-    def _check_warnings(self, before: list[int]) -> None:
+    def _check_warnings(self) -> None:
         """Raise as dm_control's ``check_invalid_state`` does if MuJoCo warned during a step."""
-        names = list(self._mujoco.mjtWarning.__members__)
-        new = [names[k] for k, w in enumerate(self._data.warning) if w.number > before[k]]
-        if new:
+        warned = self._data.warning.number > 0
+        if warned.any():
+            names = np.compress(warned, list(self._mujoco.mjtWarning.__members__))
             raise HtspgError(
-                f"ball-in-cup: MuJoCo reported {', '.join(new)} (an unstable simulation); "
+                f"ball-in-cup: MuJoCo reported {', '.join(names)} (an unstable simulation); "
                 "dm_control would raise PhysicsError here"
             )
 
