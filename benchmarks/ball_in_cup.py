@@ -38,12 +38,13 @@ from htspg.envs.ball_in_cup import SHIMMY_ID, BallInCupCatch, dm_control_rng  # 
 EPISODES = 20
 
 
-def floor_returns(task: BallInCupCatch, policy: str) -> np.ndarray:
-    """The returns of ``EPISODES`` episodes of ``policy`` ("random" or "zero"), one per seed."""
+def floor_returns(task: BallInCupCatch, policy: str) -> tuple[np.ndarray, np.ndarray]:
+    """The returns of ``EPISODES`` episodes of ``policy`` ("random" or "zero"), one per seed,
+    and the step (1-based) at which each first had the ball in the cup (0: never)."""
     state = np.concatenate([task.initial_state(dm_control_rng(k), 1) for k in range(EPISODES)])
     rngs = [np.random.default_rng(k) for k in range(EPISODES)]
-    returns = np.zeros(EPISODES)
-    for _ in range(task.max_episode_steps):
+    returns, first = np.zeros(EPISODES), np.zeros(EPISODES, int)
+    for t in range(task.max_episode_steps):
         if policy == "random":
             action = np.stack([rng.uniform(-1.0, 1.0, task.act_dim) for rng in rngs])
         else:
@@ -51,7 +52,8 @@ def floor_returns(task: BallInCupCatch, policy: str) -> np.ndarray:
         tr = task.step(state, action)
         state = tr.next_state
         returns += tr.reward
-    return returns
+        first[(first == 0) & (tr.reward > 0)] = t + 1
+    return returns, first
 
 
 class Batched:
@@ -108,12 +110,15 @@ def main() -> None:
     task = make_task("ball-in-cup")
     assert isinstance(task, BallInCupCatch)
     print(f"floor: {EPISODES} episodes of {task.max_episode_steps} steps, Shimmy seeds 0-19")
-    print(f"{'policy':<26} {'mean return':>11} {'sd':>7} {'min':>5} {'max':>5} {'> 0':>5}")
+    print(f"{'policy':<24} {'mean return':>11} {'sd':>6} {'min':>4} {'max':>4}  seeds > 0")
     for policy, label in (("random", "uniform random actions"), ("zero", "zero action")):
-        r = floor_returns(task, policy)
+        r, first = floor_returns(task, policy)
+        scored = ", ".join(
+            f"{k} ({r[k]:.0f}, in the cup from step {first[k]})" for k in np.flatnonzero(r)
+        )
         print(
-            f"{label:<26} {r.mean():>11.1f} {r.std(ddof=1):>7.1f} {r.min():>5.0f} "
-            f"{r.max():>5.0f} {int((r > 0).sum()):>2d}/{EPISODES}"
+            f"{label:<24} {r.mean():>11.1f} {r.std(ddof=1):>6.1f} {r.min():>4.0f} "
+            f"{r.max():>4.0f}  {scored or 'none'}"
         )
     runners = {
         "batched task, 1 copy": Batched(task, 1),

@@ -183,7 +183,8 @@ class BallInCupCatch(BatchedTask):
         action = self.clip_action(action)
         state = np.ascontiguousarray(state, dtype=np.float64)
         next_state = np.empty_like(state)
-        target, ball = np.empty((len(state), 3)), np.empty((len(state), 3))
+        # the (x, z) of the target site and of the ball after each copy's step
+        target, ball = np.empty((len(state), 2)), np.empty((len(state), 2))
         # MuJoCo resets the data of an unstable copy, its warning counters too, and counts
         # the warning once more: a count compared to its value before could stay equal
         data.warning.number[:] = 0
@@ -197,10 +198,10 @@ class BallInCupCatch(BatchedTask):
                 mj.mj_step(model, data, substeps)
             mj.mj_step1(model, data)
             mj.mj_getState(model, data, next_state[i], spec)
-            target[i], ball[i] = data.site_xpos[self._target], data.xpos[self._ball]
+            target[i], ball[i] = data.site_xpos[self._target, ::2], data.xpos[self._ball, ::2]
         self._check_warnings()
-        offset = target[:, [0, 2]] - ball[:, [0, 2]]  # in_target's ball_to_target
-        in_cup = np.all(np.abs(offset) < self._bound, axis=1).astype(np.float64)
+        in_target = (np.abs(target - ball) < self._bound).all(axis=1)  # in_target's test
+        in_cup = in_target.astype(np.float64)
         return Transition(next_state, in_cup, np.zeros(len(state), bool), {"in_cup": in_cup})
 
     def _check_warnings(self) -> None:
