@@ -288,3 +288,12 @@ def test_native_htspg_iterates_on_it(task: BallInCupCatch) -> None:
         and ((0 <= batch.events["in_cup"]) & (batch.events["in_cup"] <= 1)).all()
     )
     np.testing.assert_array_equal(rollout(task, policy, state["theta"], xi).obs, batch.obs)
+
+
+def test_without_shimmy_the_error_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Building the task without Shimmy (or dm_control) is one clear line naming the extra."""
+    monkeypatch.setitem(sys.modules, "shimmy", None)  # `import shimmy` raises ImportError
+    with pytest.raises(HtspgError, match=r"pip install 'htspg\[dmc\]'"):
+        BallInCupCatch()
+    with pytest.raises(HtspgError, match=r"pip install 'htspg\[dmc\]'"):
+        BallInCupCatchEnv()
