@@ -253,12 +253,17 @@ def test_sb3_sac_peer_trains_on_the_face_and_evaluates_in_both_modes(tmp_path: P
     assert summary["env_steps"] == 300
     for mode in ("", "det_"):
         assert 0.0 <= summary[f"final_{mode}success_rate"] <= 1.0
-        assert summary[f"final_{mode}mean_return"] == 1000 * summary[f"final_{mode}success_rate"]
+        success = summary[f"final_{mode}success_rate"]
+        assert summary[f"final_{mode}mean_return"] == pytest.approx(1000 * success)
         assert summary[f"final_{mode}episode_length"] == 1000.0
     rows = (folder / "progress.csv").read_text().splitlines()
     assert len(rows) == 3 and "eval_det_success_rate" in rows[0]  # header, step 0, step 300
     sb3_json = json.loads((folder / "sb3.json").read_text())
     assert (sb3_json["class"], sb3_json["policy"]) == ("SAC", "SACPolicy")
+    from stable_baselines3 import SAC
+
+    model = SAC.load(folder / "model.zip", device="cpu")
+    assert model.observation_space == gym.make(ENV_ID).observation_space  # the face's Box
 
 
 def test_native_htspg_iterates_on_it(task: BallInCupCatch) -> None:
