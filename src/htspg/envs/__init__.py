@@ -2,14 +2,15 @@
 
 ``TASKS`` maps the short CLI names to the batched dynamics; ``ENV_IDS`` maps them to the
 Gymnasium ids (``gymnasium.make("htspg/Mario1D-v0")``). Both list every task passed to
-:func:`register_task`: the four built-in ones, and any a user adds, e.g. ::
+:func:`register_task`: the built-in ones, and any a user adds, e.g. ::
 
     from htspg.envs import register_task
 
     register_task(MyTask)  # a BatchedTask subclass declaring name, env_id, entry_point, ...
 
-Sparse Hopper's Gymnasium face needs MuJoCo, which is imported only when that env or the
-batched Hopper task is made (entry points are strings, imported by ``gymnasium.make``).
+Sparse Hopper's Gymnasium face needs MuJoCo, and ball_in_cup-catch's needs dm_control
+through Shimmy; they are imported only when that env or its batched task is made (entry points
+are strings, imported by ``gymnasium.make``).
 
 The tasks that batch cheaply (``BatchedTask.has_native_vector``: the ``sparse-1d`` suite) also
 get a ``vector_entry_point``, so that ``gymnasium.make_vec(env_id, num_envs=256)`` steps all
