@@ -209,7 +209,7 @@ def test_face_passes_gymnasiums_checker_and_takes_its_render_modes() -> None:
     env.reset(seed=0)
     assert env.render_mode is None and env.render() is None
     assert gym.make(ENV_ID, render_mode="rgb_array").render_mode == "rgb_array"
-    with pytest.raises(ValueError, match="render_mode 'human'"):
+    with pytest.raises(HtspgError, match="render_mode='human' is not supported"):
         BallInCupCatchEnv(render_mode="human")
 
 

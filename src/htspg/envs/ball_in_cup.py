@@ -233,9 +233,11 @@ class BallInCupCatchEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     def __init__(
         self, render_mode: str | None = None, render_kwargs: dict[str, Any] | None = None
     ) -> None:
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode {render_mode!r}: {BallInCupCatch.env_id} renders None or 'rgb_array'"
+        modes = self.metadata["render_modes"]
+        if render_mode is not None and render_mode not in modes:
+            raise HtspgError(
+                f"BallInCupCatchEnv: render_mode={render_mode!r} is not supported; allowed: "
+                "None, " + ", ".join(repr(m) for m in modes)
             )
         require_dm_control()
         from gymnasium.wrappers import FlattenObservation
