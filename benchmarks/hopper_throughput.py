@@ -11,7 +11,7 @@ Measures environment steps simulated per second of
   actions, reset on termination or truncation (no policy, no learning);
 
 alternating the two in rounds so that both see the same machine load, and prints the ratio
-(issue 5's bar: the training loop reaches at least 70% of the reference). It also times
+(the bar: the training loop reaches at least 70% of the reference). It also times
 MuJoCo's ``mj_step`` inside the training loop (Hopper-v5 integrates with RK4, four substeps an
 environment step): the rate the loop would reach if everything but the physics took no time,
 and so how much any change to htspg's own code could still gain. Single core: torch and BLAS

@@ -9,6 +9,7 @@ Imports are read from the source (top-level and inside functions alike; those un
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 from htspg.moved import MOVED
@@ -17,7 +18,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "htspg"
 #: the three rooms above the core, lowest first: one run, many runs, the paper's figures
 ROOMS = ("htspg.runs", "htspg.engine", "htspg.figures")
-#: the longest function body allowed, in lines (the issue's "none over ~50 lines")
+#: the longest function body allowed, in lines: a longer one is split into named steps
 MAX_FUNCTION_LINES = 60
 
 
@@ -193,3 +194,36 @@ def _imported_names(tree: ast.AST) -> list[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
     return names
+
+
+#: the longest module allowed, in lines: a longer one holds more than one idea
+MAX_MODULE_LINES = 600
+
+
+def test_no_module_is_long() -> None:
+    """Every module of src/ fits in MAX_MODULE_LINES lines."""
+    long = [
+        (path.relative_to(SRC).as_posix(), n)
+        for path in PACKAGE.rglob("*.py")
+        if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES
+    ]
+    assert long == []
+
+
+def test_no_comment_cites_a_tracker() -> None:
+    """The code says what a thing is, not which ticket asked for it: no ``issue 11`` or
+    ``#12`` in src/ (the tracker does not ship with the code)."""
+    cited = [
+        (path.relative_to(SRC).as_posix(), i)
+        for path in PACKAGE.rglob("*.py")
+        for i, line in enumerate(path.read_text().splitlines(), 1)
+        if re.search(r"\bissues? \d|(?<![\w&])#\d+\b", line, re.I)
+    ]
+    assert cited == []
+
+
+def test_the_learner_registry_reads_no_config() -> None:
+    """Learners declare what they need as data; the config checks it, so the registry the
+    config reads imports nothing back from it (not even for type checkers)."""
+    tree = ast.parse((PACKAGE / "runs" / "learners.py").read_text())
+    assert not [n for n in _imported_names(tree) if n.startswith("htspg.runs.config")]

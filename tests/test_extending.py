@@ -1,5 +1,6 @@
-"""The recipes of docs/extending.md, run as written: a policy family, a task and an algorithm
-added from this file alone (nothing in src/ touched), each trained end to end by ``htspg train``.
+"""The recipes of docs/extending.md, run as written: a policy family, a task, an algorithm and
+a figure added from this file alone (nothing in src/ touched), each trained end to end by
+``htspg train`` (the figure by ``htspg reproduce``).
 
 Each registration is made by a fixture and removed after its test (from htspg's registry and,
 for the task, from Gymnasium's), so every other test sees the built-in ones only. The last
@@ -34,8 +35,10 @@ from htspg.cli import main
 from htspg.distributions import Family, family_names, make_family, register_family
 from htspg.envs import TASKS, BatchedTask, BatchedTaskEnv, Transition, register_task
 from htspg.envs.base import float_field
-from htspg.figures.catalog import budget_overrides
-from htspg.figures.figure import task_panel
+from htspg.figures import catalog
+from htspg.figures.catalog import register_figure
+from htspg.figures.figure import Entry, Figure, StepBudget
+from htspg.figures.reproduce import task_panel
 from htspg.params import check_positive
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -196,6 +199,20 @@ class ClippedRPG(Algorithm):
         return {"theta": state["theta"] + self.lr * step}, stats
 
 
+# --- recipe 4: a figure ----------------------------------------------------------------------
+
+
+MARIO_SHORT = Figure(
+    "mario-short",
+    "1D Mario at a hundredth of the budget: HT-SPG (Cauchy) against RPG (Gaussian)",
+    (Entry("mario", "htspg", "cauchy"), Entry("mario", "rpg", "gaussian")),
+    comparisons=(("mario/htspg-cauchy", "mario/rpg-gaussian"),),
+    budget=StepBudget(factor=0.01),
+    tuning=None,
+    tuned_from="sparse-1d",
+)
+
+
 # --- fixtures: each registration lasts one test ---------------------------------------------
 
 
@@ -233,6 +250,17 @@ def algorithm() -> Iterator[str]:
         yield ClippedRPG.name
     finally:
         ALGORITHMS.pop(ClippedRPG.name, None)
+
+
+@pytest.fixture
+def figure() -> Iterator[str]:
+    """:data:`MARIO_SHORT` registered for one test, then removed."""
+    assert MARIO_SHORT.name not in catalog.figures()
+    try:
+        register_figure(MARIO_SHORT)
+        yield MARIO_SHORT.name
+    finally:
+        catalog.REGISTERED.pop(MARIO_SHORT.name, None)
 
 
 # --- helpers --------------------------------------------------------------------------------
@@ -393,7 +421,7 @@ def test_task_trains_from_the_command_line(
     assert f"{task.name:<22} {task.env_id}" in capsys.readouterr().out
     panel = task_panel(task.name, task.name, [])
     assert (panel.title, panel.success_label) == ("Toy reach", "success rate (goal reached)")
-    assert budget_overrides(task.name, quick=True)["max_env_steps"] == 5_000
+    assert StepBudget().task_values(task.name, "quick")["max_env_steps"] == 5_000
 
 
 # --- recipe 3 -------------------------------------------------------------------------------
@@ -430,11 +458,45 @@ def test_algorithm_trains_from_the_command_line(
     assert f"--max-norm X [{algorithm}] {doc} (default 1.0)" in help_text
 
 
+# --- recipe 4 -------------------------------------------------------------------------------
+
+
+def test_figure_reproduces_from_the_command_line(
+    figure: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``htspg reproduce mario-short --quick --seeds 2`` trains both curves at a quarter of
+    the figure's 10⁴ steps with sparse-1d's tuned values, then writes the PNG, the table with
+    its comparison and results.json; ``htspg list`` and ``reproduce --help`` name it."""
+    out = tmp_path / figure
+    assert main(["reproduce", figure, "--quick", "--seeds", "2", "--out", str(tmp_path)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["description"].endswith("(quick: a quarter of the step budget)")
+    tuned = json.loads((ROOT / "src/htspg/data/tuned/sparse-1d.json").read_text())["entries"]
+    keys = ["mario/htspg-cauchy", "mario/rpg-gaussian"]
+    for entry, key in zip(results["entries"], keys, strict=True):
+        assert entry["config"]["max_env_steps"] == 2_500 and entry["config"]["seeds"] == [0, 1]
+        assert entry["config"]["algo_params"]["lr"] == tuned[key]["chosen"]["lr"]
+    pairs = results["comparisons"]["pairs"]
+    assert [(p["key"], p["versus"]) for p in pairs] == list(MARIO_SHORT.comparisons)
+    assert (out / f"{figure}.png").stat().st_size > 0
+    assert "HT-SPG (Cauchy)" in (out / f"{figure}.md").read_text()
+    capsys.readouterr()
+    assert main(["list"]) == 0
+    assert f"{figure:<22} {MARIO_SHORT.description}" in capsys.readouterr().out
+    monkeypatch.setenv("COLUMNS", "1000")
+    assert _run(["reproduce", "--help"]) == 0
+    assert f", {figure} or all (" in capsys.readouterr().out
+
+
 def test_registrations_are_gone_after_their_tests() -> None:
     """The fixtures cleaned up: htspg and Gymnasium hold the built-in entries only."""
     assert "johnson-su" not in family_names()
     assert ToyReach.name not in TASKS and ToyReach.env_id not in gym.registry
     assert ClippedRPG.name not in ALGORITHMS
+    assert MARIO_SHORT.name not in catalog.figures()
 
 
 # --- the page -------------------------------------------------------------------------------
@@ -448,7 +510,7 @@ def test_docs_python_blocks_are_this_files_code() -> None:
     """Every ``python`` block of docs/extending.md is code of this file: its imports import,
     and the rest appears here verbatim."""
     blocks = _python_blocks()
-    assert len(blocks) >= 6
+    assert len(blocks) >= 8
     source = Path(__file__).read_text()
     for block in blocks:
         lines = block.splitlines()

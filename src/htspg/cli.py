@@ -166,6 +166,8 @@ def _add_list(sub: Any) -> None:
 
 
 def _add_reproduce(sub: Any) -> None:
+    from htspg.figures.catalog import describe
+
     r = sub.add_parser(
         "reproduce",
         help="reproduce a figure of the paper (see `htspg list`), or all of them",
@@ -174,25 +176,13 @@ def _add_reproduce(sub: Any) -> None:
         "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
         "results.json. Finished runs are reused and interrupted ones resume.",
     )
-    r.add_argument(
-        "figure",
-        help="headline, parametrization, sparse-1d, pendulum-long, hopper, hopper-snapshots, "
-        "hopper-long, hopper-heavy-tailed, peers-heavy-tailed (needs htspg[sb3]), beyond-paper "
-        "(needs htspg[sb3] and, for its rl-zoo3 rows, htspg[zoo]) or all (parametrization and "
-        "sparse-1d)",
-    )
+    r.add_argument("figure", help=describe.figure_choices())
     r.add_argument(
         "--seeds",
-        help="a number of seeds (0..N-1) or a list like 0-9 (default 10; with --quick, "
-        "beyond-paper: 3; hopper, hopper-long and hopper-snapshots: 2)",
+        help="a number of seeds (0..N-1) or a list like 0-9 "
+        f"({describe.quick_seeds_help()})",
     )
-    r.add_argument(
-        "--quick",
-        action="store_true",
-        help="a quarter of the step budget (hopper, hopper-long, hopper-heavy-tailed and "
-        "peers-heavy-tailed: a tenth; "
-        "pendulum-long: a fortieth; beyond-paper: a twentieth; hopper-snapshots: 40 iterations)",
-    )
+    r.add_argument("--quick", action="store_true", help=describe.quick_help())
     r.add_argument(
         "--with-peers",
         action="store_true",
@@ -211,6 +201,8 @@ def _add_reproduce(sub: Any) -> None:
 
 
 def _add_tune(sub: Any) -> None:
+    from htspg.figures.catalog import describe
+
     tn = sub.add_parser(
         "tune",
         help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
@@ -220,9 +212,7 @@ def _add_tune(sub: Any) -> None:
         "weight, 200 iterations each) and "
         "store the winners in src/htspg/data/tuned/<figure>.json.",
     )
-    tn.add_argument(
-        "figure", help="parametrization, sparse-1d, beyond-paper, hopper-heavy-tailed or hopper"
-    )
+    tn.add_argument("figure", help=describe.tune_choices())
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     tn.add_argument(
         "--seeds-per-job",
@@ -455,22 +445,22 @@ def _seed_list(text: str) -> tuple[int, ...]:
 def _reproduce(args: argparse.Namespace) -> int:
     from htspg.engine.executors import make_executor
     from htspg.figures import catalog
-    from htspg.figures.figure import run_figure
+    from htspg.figures.options import with_backend, with_peers
+    from htspg.figures.reproduce import run_figure
     from htspg.runs.bc_cache import CACHE_FOLDER, share_fits
-
-    names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
-    figures = [catalog.figure(name, quick=args.quick) for name in names]
-    figures = [catalog.with_backend(fig, args.backend) for fig in figures]
     from htspg.runs.defaults import load_tuned
     from htspg.runs.learners import PEERS
 
+    names = catalog.reproduce_all() if args.figure == "all" else [args.figure]
+    figures = [catalog.figure(name, quick=args.quick) for name in names]
+    figures = [with_backend(fig, args.backend) for fig in figures]
     if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
         from htspg.runs.sb3_trainer import require_sb3
 
         require_sb3()
     figures = [_zoo_available(fig) for fig in figures]
     if args.with_peers:
-        peered = [catalog.with_peers(fig) for fig in figures]
+        peered = [with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
             if new is fig:
                 print(f"note: {fig.name} has no sparse 1-D task panel; no peers", file=sys.stderr)
@@ -481,8 +471,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         seeds = _seed_list(args.seeds or default)
         if len(seeds) < 10:
             print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
-        tuned = load_tuned(catalog.tuned_source(fig.name))
-        if not tuned and fig.name not in catalog.UNTUNED_FIGURES:
+        if fig.tuned_source and not load_tuned(fig.tuned_source):
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name
         if any(e.overrides.get("bc_warm_start") for e in fig.entries):
@@ -497,11 +486,11 @@ def _zoo_available(fig: Any) -> Any:
     """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
     import importlib.util
 
-    from htspg.figures import catalog
+    from htspg.figures.options import without_zoo
 
     if importlib.util.find_spec("rl_zoo3") is not None:
         return fig
-    lean = catalog.without_zoo(fig)
+    lean = without_zoo(fig)
     if lean.entries != fig.entries:
         print(
             f"note: rl-zoo3 is not installed; {fig.name}'s rl-zoo3 rows are left out "
@@ -515,12 +504,12 @@ def _render(args: argparse.Namespace) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "osmesa")
-    from htspg.figures.render import play, write_video
+    from htspg.figures.render import play, renderable_run, write_video
 
     if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
         raise HtspgError(f"--out {args.out} must end in .gif or .mp4")
     episode = play(
-        args.run_dir,
+        renderable_run(args.run_dir),
         seed=args.seed,
         every=args.every,
         size=args.size,

@@ -412,7 +412,8 @@ def _drop_wall(obj: Any) -> Any:
 
 
 def test_run_figure_through_a_process_pool_matches_in_process(tmp_path: Path) -> None:
-    from htspg.figures.figure import Entry, Figure, run_figure
+    from htspg.figures.figure import Entry, Figure
+    from htspg.figures.reproduce import run_figure
 
     tiny = SMALL["common"]
     figure = Figure(

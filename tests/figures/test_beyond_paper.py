@@ -7,13 +7,16 @@ from pathlib import Path
 import pytest
 
 from htspg.figures import catalog
+from htspg.figures.catalog import beyond_paper
+from htspg.figures.figure import entry_key
+from htspg.figures.options import without_zoo
 from htspg.figures.tuning import tuning_jobs
 from htspg.runs.config import make_config
 
 
 def test_every_task_has_ppo_sac_and_the_papers_methods_with_the_zoo_on_mcc() -> None:
     fig = catalog.figure("beyond-paper", tuned=False)
-    keys = [catalog.entry_key(e) for e in fig.entries]
+    keys = [entry_key(e) for e in fig.entries]
     assert len(keys) == len(set(keys))
     for env in ("mcc", "pendulum", "pmc"):
         for family in ("gaussian", "cauchy", "student-t"):
@@ -35,20 +38,22 @@ def test_budgets_are_equal_within_each_panel_and_a_twentieth_when_quick() -> Non
             if not e.overrides.get("zoo"):
                 budgets.setdefault(e.panel, set()).add(e.overrides["max_env_steps"])
             kind = "sac" if e.algo == "sb3-sac" else "ppo"
-            expected = catalog.BEYOND_BUDGETS[e.env][kind]
+            expected = beyond_paper.BEYOND_BUDGETS[e.env][kind]
             if e.overrides.get("zoo"):  # rl-zoo3's own budget, if smaller
-                expected = min(expected, catalog.ZOO_BUDGETS[e.algo])
+                expected = min(expected, beyond_paper.ZOO_BUDGETS[e.algo])
             expected *= 0.05 if quick else 1
             assert e.overrides["max_env_steps"] == int(expected)
             if e.algo == "sb3-sac" and not e.overrides.get("zoo"):
                 assert tuple(e.overrides["net_arch"]) == (64, 64)
             config = make_config(e.env, e.algo, e.policy, **e.overrides)
-            evaluations = catalog.BEYOND_QUICK_EVALUATIONS if quick else catalog.BEYOND_EVALUATIONS
+            evaluations = (
+                beyond_paper.BEYOND_QUICK_EVALUATIONS if quick else beyond_paper.BEYOND_EVALUATIONS
+            )
             assert config.eval_every_steps * evaluations == config.max_env_steps
         assert all(len(b) == 1 for b in budgets.values())
     quick = catalog.figure("beyond-paper", quick=True)
     assert "a twentieth of the step budget, 3 seeds" in quick.description
-    assert quick.quick_seeds == catalog.BEYOND_QUICK_SEEDS == 3
+    assert quick.quick_seeds == beyond_paper.BEYOND_QUICK_SEEDS == 3
 
 
 def test_tuning_runs_the_papers_methods_alone_with_the_full_budget() -> None:
@@ -57,7 +62,7 @@ def test_tuning_runs_the_papers_methods_alone_with_the_full_budget() -> None:
     assert len(jobs) == 3 * 2 * 6  # tasks × methods × candidates, the seeds in one job
     for key, _, _, job in jobs:
         env = key.split("/")[0]
-        assert job.config.max_env_steps == catalog.BEYOND_BUDGETS[env]["ppo"]
+        assert job.config.max_env_steps == beyond_paper.BEYOND_BUDGETS[env]["ppo"]
 
 
 def test_reproduce_quick_runs_three_seeds_unless_told(
@@ -66,7 +71,7 @@ def test_reproduce_quick_runs_three_seeds_unless_told(
     """`reproduce beyond-paper --quick` defaults to seeds 0-2; --seeds, or the full figure,
     keeps the usual 10."""
     from htspg import cli
-    from htspg.figures import figure
+    from htspg.figures import reproduce
 
     calls: list[tuple[int, ...]] = []
 
@@ -75,7 +80,7 @@ def test_reproduce_quick_runs_three_seeds_unless_told(
         Path(out).mkdir(parents=True, exist_ok=True)
         (Path(out) / f"{fig.name}.md").write_text("table\n")
 
-    monkeypatch.setattr(figure, "run_figure", fake_run_figure)
+    monkeypatch.setattr(reproduce, "run_figure", fake_run_figure)
     for extra in (["--quick"], ["--quick", "--seeds", "5"], []):
         assert cli.main(["reproduce", "beyond-paper", "--out", str(tmp_path), *extra]) == 0
     assert calls == [(0, 1, 2), tuple(range(5)), tuple(range(10))]
@@ -87,12 +92,12 @@ def test_without_rl_zoo3_the_anchor_rows_are_left_out(
     import importlib.util
 
     from htspg import cli
-    from htspg.figures import figure
+    from htspg.figures import reproduce
 
-    lean = catalog.without_zoo(catalog.figure("beyond-paper"))
+    lean = without_zoo(catalog.figure("beyond-paper"))
     assert not any(e.overrides.get("zoo") for e in lean.entries)
     assert len(lean.entries) == len(catalog.figure("beyond-paper").entries) - 2
-    assert lean.comparisons == catalog.BEYOND_PAIRS  # no pair names an anchor
+    assert lean.comparisons == beyond_paper.BEYOND_PAIRS  # no pair names an anchor
     ran: list[int] = []
 
     def fake_run_figure(fig, out, **kwargs):  # noqa: ANN001, ANN003, ANN202
@@ -100,7 +105,7 @@ def test_without_rl_zoo3_the_anchor_rows_are_left_out(
         Path(out).mkdir(parents=True, exist_ok=True)
         (Path(out) / f"{fig.name}.md").write_text("table\n")
 
-    monkeypatch.setattr(figure, "run_figure", fake_run_figure)
+    monkeypatch.setattr(reproduce, "run_figure", fake_run_figure)
     find_spec = importlib.util.find_spec
     monkeypatch.setattr(
         importlib.util, "find_spec", lambda name: None if name == "rl_zoo3" else find_spec(name)

@@ -14,8 +14,10 @@ import pytest
 
 from htspg.engine.executors import Executor, JobResult
 from htspg.errors import HtspgError
-from htspg.figures import catalog, hopper_report
-from htspg.figures.figure import Entry, Figure, run_figure
+from htspg.figures import catalog, replays
+from htspg.figures.catalog import hopper as hopper_figures
+from htspg.figures.figure import TUNING_SEEDS, Entry, Figure, Tuning, entry_key
+from htspg.figures.reproduce import run_figure
 from htspg.figures.tuning import tune, tuning_budget, tuning_jobs
 from htspg.runs.files import read_progress, write_json
 
@@ -38,8 +40,12 @@ def _tiny(fig: Figure, **budget: int) -> Figure:
     return replace(fig, entries=tuple(entries))
 
 
+#: how ``htspg tune hopper`` searches
+HOPPER = hopper_figures.HOPPER_TUNING
+
+
 def _by_key(fig: Figure) -> dict[str, Entry]:
-    return {catalog.entry_key(e): e for e in fig.entries}
+    return {entry_key(e): e for e in fig.entries}
 
 
 def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> None:
@@ -48,7 +54,7 @@ def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> Non
     without demonstrations;
     LOGO with its own settings. 10 seeds, 5·10⁵ steps per seed for every entry, 10
     evaluations; the labels say which row is Algorithm 1 and which are variants."""
-    assert "hopper" not in catalog.FIGURE_NAMES
+    assert "hopper" not in catalog.reproduce_all()
     fig = catalog.figure("hopper", tuned=False)
     assert fig.seeds == tuple(range(10))
     entries = _by_key(fig)
@@ -63,7 +69,7 @@ def test_hopper_is_algorithm_1_and_labelled_variants_at_one_step_budget() -> Non
     for family, name in (("cauchy", "Cauchy"), ("gaussian", "Gaussian")):
         faithful = entries[f"hopper/htspg-{family}-alg1"]
         assert faithful.display() == f"HT-SPG ({name}), Algorithm 1"
-        for key, value in catalog.HOPPER_DEMONSTRATIONS.items():
+        for key, value in hopper_figures.HOPPER_DEMONSTRATIONS.items():
             assert faithful.overrides[key] == value
         assert faithful.overrides["bc_holdout"] > 0 and faithful.overrides["bc_steps"] >= 10_000
         assert "optimizer" not in faithful.overrides and "baseline" not in faithful.overrides
@@ -96,17 +102,17 @@ def test_snapshots_are_hoppers_algorithm_1_at_iteration_400_with_its_tuned_value
     entry keys, so the same tuned values), 400 iterations instead of a step budget."""
     hopper = _by_key(catalog.figure("hopper", tuned=False))
     snaps = catalog.figure("hopper-snapshots", tuned=False)
-    assert catalog.tuned_source("hopper-snapshots") == "hopper"
-    assert [catalog.entry_key(e) for e in snaps.entries] == list(catalog.HOPPER_FAMILY_PAIR)
+    assert catalog.declared("hopper-snapshots").tuned_source == "hopper"
+    assert [entry_key(e) for e in snaps.entries] == list(hopper_figures.HOPPER_FAMILY_PAIR)
     budget = {"max_env_steps", "iterations", "eval_every_steps", "eval_every"}
     for e in snaps.entries:
-        same = hopper[catalog.entry_key(e)]
+        same = hopper[entry_key(e)]
         assert {k: v for k, v in e.overrides.items() if k not in budget} == {
             k: v for k, v in same.overrides.items() if k not in budget
         }
         assert e.display() == same.display()
         assert e.overrides["iterations"] == 400 and "max_env_steps" not in e.overrides
-    assert snaps.comparisons == (catalog.HOPPER_FAMILY_PAIR,)
+    assert snaps.comparisons == (hopper_figures.HOPPER_FAMILY_PAIR,)
     quick = catalog.figure("hopper-snapshots", quick=True)
     assert {e.overrides["iterations"] for e in quick.entries} == {40}
     assert quick.quick_seeds == 2
@@ -118,17 +124,17 @@ def test_hopper_tuning_searches_each_familys_scale_then_step_size() -> None:
     candidates for both families' Algorithm 1; after them, the same four guidance weights
     for both families' + constant guidance; no other entry is tuned."""
     fig = catalog.figure("hopper", tuned=False)
-    keys = [catalog.entry_key(e) for e in catalog.tuned_entries(fig)]
-    after = list(catalog.TUNED_AFTER["hopper"])
-    assert after == [f"hopper/htspg-{f}-constant-guidance" for f in catalog.HOPPER_FAMILIES]
-    assert catalog.tuning_rounds("hopper", keys) == [list(catalog.HOPPER_FAMILY_PAIR), after]
+    keys = [entry_key(e) for e in HOPPER.tuned(fig.entries)]
+    after = list(hopper_figures.HOPPER_TUNED_AFTER)
+    assert after == [f"hopper/htspg-{f}-constant-guidance" for f in hopper_figures.HOPPER_FAMILIES]
+    assert HOPPER.rounds(keys) == [list(hopper_figures.HOPPER_FAMILY_PAIR), after]
     entries = _by_key(fig)
     for key in after:
-        weights = catalog.tuning_candidates(entries[key], "hopper")
+        weights = HOPPER.candidates(entries[key])
         assert weights == [{"guidance": w} for w in (0.1, 0.3, 1.0, 3.0)]
-        assert catalog.tuning_candidates(entries[key], "hopper", 1, weights[0]) == []
-    tuned = [entries[key] for key in catalog.HOPPER_FAMILY_PAIR]
-    firsts = [catalog.tuning_candidates(e, "hopper") for e in tuned]
+        assert HOPPER.candidates(entries[key], 1, weights[0]) == []
+    tuned = [entries[key] for key in hopper_figures.HOPPER_FAMILY_PAIR]
+    firsts = [HOPPER.candidates(e) for e in tuned]
     assert firsts[0] == firsts[1] and len(firsts[0]) == 4
     assert {(c["sigma"], c["learn_sigma"]) for c in firsts[0]} == {
         (0.1, False),
@@ -139,30 +145,30 @@ def test_hopper_tuning_searches_each_familys_scale_then_step_size() -> None:
     ratios = [c["lr"] / c["sigma"] ** 2 for c in firsts[0]]
     assert ratios == pytest.approx([3e-5] * 4)
     for winner in firsts[0]:
-        seconds = [catalog.tuning_candidates(e, "hopper", 1, winner) for e in tuned]
+        seconds = [HOPPER.candidates(e, 1, winner) for e in tuned]
         assert seconds[0] == seconds[1] and len(seconds[0]) == 5
         assert winner in seconds[0]  # the middle step size is the stage-0 run
         scales = {(c["sigma"], c["learn_sigma"]) for c in seconds[0]}
         assert scales == {(winner["sigma"], winner["learn_sigma"])}
         steps = sorted(c["lr"] / winner["sigma"] ** 2 for c in seconds[0])
         assert steps == pytest.approx([3e-6, 1e-5, 3e-5, 9e-5, 3e-4], rel=0.01)
-        assert catalog.tuning_candidates(tuned[0], "hopper", 2, winner) == []
+        assert HOPPER.candidates(tuned[0], 2, winner) == []
     # a figure tuned in one stage has nothing after it
     sparse = catalog.figure("sparse-1d", tuned=False).entries[0]
-    assert len(catalog.tuning_candidates(sparse)) == 6
-    assert catalog.tuning_candidates(sparse, "sparse-1d", 1, {"lr": 1e-5}) == []
+    assert len(Tuning().candidates(sparse)) == 6
+    assert Tuning().candidates(sparse, 1, {"lr": 1e-5}) == []
 
 
 def test_hopper_tuning_jobs_run_200_iterations_on_the_tuning_seeds() -> None:
     """Stage 0 of `htspg tune hopper`: the four scales of each family's Algorithm 1, 200
     iterations per seed on seeds 100-104 (no step budget), 4 evaluations and the final; +
     constant guidance waits for its Algorithm 1's winner, then runs at its σ and η."""
-    jobs = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS)
+    jobs = tuning_jobs("hopper", Path("unused"), TUNING_SEEDS)
     assert len(jobs) == 2 * 4  # two families × four scales, a candidate's seeds in one job
     won = {"sigma": 0.02, "learn_sigma": False, "lr": 1.2e-08}
-    earlier = {key: {"chosen": won} for key in catalog.HOPPER_FAMILY_PAIR}
-    keys = list(catalog.TUNED_AFTER["hopper"])
-    guided = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS, 0, earlier, keys=keys)
+    earlier = {key: {"chosen": won} for key in hopper_figures.HOPPER_FAMILY_PAIR}
+    keys = list(hopper_figures.HOPPER_TUNED_AFTER)
+    guided = tuning_jobs("hopper", Path("unused"), TUNING_SEEDS, 0, earlier, keys=keys)
     assert len(guided) == 2 * 4
     for _, _, candidate, job in guided:
         c = job.config
@@ -172,11 +178,11 @@ def test_hopper_tuning_jobs_run_200_iterations_on_the_tuning_seeds() -> None:
     for _, _, candidate, job in jobs:
         c = job.config
         assert (c.iterations, c.max_env_steps, c.eval_every, c.eval_every_steps) == (200, 0, 50, 0)
-        assert c.seeds == catalog.TUNING_SEEDS and c.bc_holdout == 0.2 and c.bc_warm_start
+        assert c.seeds == TUNING_SEEDS and c.bc_holdout == 0.2 and c.bc_warm_start
         assert (c.sigma, c.learn_sigma, c.algo_params["lr"]) == tuple(candidate.values())
         assert c.algo_params["optimizer"] == "sgd" and not c.algo_params["baseline"]
         assert c.algo_params["guidance"] == 0.1
-    single = tuning_jobs("hopper", Path("unused"), catalog.TUNING_SEEDS, seeds_per_job=1)
+    single = tuning_jobs("hopper", Path("unused"), TUNING_SEEDS, seeds_per_job=1)
     assert len(single) == 2 * 4 * 5
     assert tuning_budget("hopper") == "200 iterations per seed"
 
@@ -221,10 +227,10 @@ def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
     assert json.loads((tmp_path / "hopper.json").read_text()) == record
     assert record["budget"] == "200 iterations per seed"
     assert record["score"].startswith("mean final return")
-    after = list(catalog.TUNED_AFTER["hopper"])
-    assert sorted(record["entries"]) == sorted([*catalog.HOPPER_FAMILY_PAIR, *after])
+    after = list(hopper_figures.HOPPER_TUNED_AFTER)
+    assert sorted(record["entries"]) == sorted([*hopper_figures.HOPPER_FAMILY_PAIR, *after])
     best = {"sigma": 0.05, "learn_sigma": False, "lr": 2.5e-08}
-    for key in catalog.HOPPER_FAMILY_PAIR:
+    for key in hopper_figures.HOPPER_FAMILY_PAIR:
         tuned = record["entries"][key]
         assert tuned["chosen"] == best
         assert [c["stage"] for c in tuned["candidates"]] == [0] * 4 + [1] * 4
@@ -243,7 +249,7 @@ def test_staged_tune_reuses_the_first_stage_and_shares_the_winners(
         assert entries[f"hopper/htspg-{family}-alg1"].overrides["guidance"] == 0.1
         adam = entries[f"hopper/htspg-{family}-adam"].overrides
         assert (adam["sigma"], adam["optimizer"]) == (0.05, "adam")
-        assert adam["lr"] == catalog.HOPPER_ADAM_LR  # its own units: not Algorithm 1's η
+        assert adam["lr"] == hopper_figures.HOPPER_ADAM_LR  # its own units: not Algorithm 1's η
     assert entries["hopper/htspg-cauchy-no-demos"].overrides["lr"] == best["lr"]
     assert "sigma" not in entries["hopper/logo-gaussian"].overrides
     for e in catalog.figure("hopper-snapshots").entries:
@@ -258,18 +264,18 @@ def test_tune_only_some_entries_keeps_the_others_stored(tmp_path: Path) -> None:
     their own command and date; an unknown key or a missing source is one clear error."""
     stored = tmp_path / "hopper.json"
     won = {"sigma": 0.02, "learn_sigma": False, "lr": 1.2e-08}
-    alg1 = {key: {"chosen": won, "candidates": []} for key in catalog.HOPPER_FAMILY_PAIR}
+    alg1 = {key: {"chosen": won, "candidates": []} for key in hopper_figures.HOPPER_FAMILY_PAIR}
     write_json(stored, {"command": "htspg tune hopper", "date": "2026-12-15", "entries": alg1})
     executor = _Scored()
-    only = tuple(catalog.TUNED_AFTER["hopper"])
+    only = tuple(hopper_figures.HOPPER_TUNED_AFTER)
     record = tune(
         "hopper", tmp_path, executor=executor, write_to=stored, progress=False, only=only,
         command="htspg tune hopper --entry ...",
     )
     assert len(executor.ran) == 2 * 4 and {r[1:4] for r in executor.ran} == {tuple(won.values())}
     assert (record["command"], record["date"]) == ("htspg tune hopper", "2026-12-15")
-    assert sorted(record["entries"]) == sorted([*catalog.HOPPER_FAMILY_PAIR, *only])
-    for key in catalog.HOPPER_FAMILY_PAIR:
+    assert sorted(record["entries"]) == sorted([*hopper_figures.HOPPER_FAMILY_PAIR, *only])
+    for key in hopper_figures.HOPPER_FAMILY_PAIR:
         assert record["entries"][key] == alg1[key]
     for key in only:
         assert record["entries"][key]["chosen"] == {"guidance": 1.0}
@@ -349,7 +355,7 @@ def test_heavy_tailed_figure_gives_every_family_the_same_budget_and_tuning() -> 
     seed with 20 evaluations, the heavy tails compared with the Gaussian of their learner;
     each family's σ0 tuned from the same three candidates at half the budget."""
     fig = catalog.figure("hopper-heavy-tailed")
-    assert "hopper-heavy-tailed" not in catalog.FIGURE_NAMES
+    assert "hopper-heavy-tailed" not in catalog.reproduce_all()
     assert {(e.algo, e.policy) for e in fig.entries} == {
         (a, f) for a in ("logo", "trpo") for f in ("gaussian", "cauchy", "student-t")
     }
@@ -357,14 +363,14 @@ def test_heavy_tailed_figure_gives_every_family_the_same_budget_and_tuning() -> 
     assert {e.overrides["max_env_steps"] for e in fig.entries} == {500_000}
     assert {e.overrides["eval_every_steps"] for e in fig.entries} == {25_000}
     assert {e.overrides["min_batch_steps"] for e in fig.entries} == {5000}
-    keys = {catalog.entry_key(e) for e in fig.entries}
+    keys = {entry_key(e) for e in fig.entries}
     assert fig.comparisons and all(set(pair) <= keys for pair in fig.comparisons)
     quick = catalog.figure("hopper-heavy-tailed", quick=True)
     assert {e.overrides["max_env_steps"] for e in quick.entries} == {50_000}
-    candidates = [catalog.tuning_candidates(e) for e in fig.entries]
+    candidates = [Tuning().candidates(e) for e in fig.entries]
     assert all(c == candidates[0] for c in candidates)
     assert candidates[0][0] == {"sigma": 1.0}  # LOGO's own σ0 first: it wins ties
-    jobs = tuning_jobs("hopper-heavy-tailed", Path("unused"), catalog.TUNING_SEEDS)
+    jobs = tuning_jobs("hopper-heavy-tailed", Path("unused"), TUNING_SEEDS)
     assert len(jobs) == len(fig.entries) * len(candidates[0])
     assert {job.config.max_env_steps for *_, job in jobs} == {250_000}
 
@@ -380,11 +386,11 @@ def test_heavy_tailed_figure_writes_both_modes_and_the_seeds_that_earned(
 
     def film(out: Path, name: str, folders: dict[str, Path]) -> dict[str, str]:
         for label, folder in folders.items():
-            for which, seed in hopper_report.extreme_seeds(folder).items():
+            for which, seed in replays.extreme_seeds(folder).items():
                 filmed[f"{label}, {which}"] = seed
         return {"strip_png": str(out / f"{name}-frames.png")}
 
-    monkeypatch.setattr(hopper_report, "extremes_strip", film)
+    monkeypatch.setattr(replays, "extremes_strip", film)
     fig = _tiny(catalog.figure("hopper-heavy-tailed"), max_env_steps=120, eval_every_steps=60)
     results = run_figure(fig, tmp_path, seeds=(0, 1), progress=False)
     assert len(filmed) == 2 * len(fig.entries)
@@ -413,7 +419,7 @@ def test_extreme_seeds_rank_by_sparse_return_then_steps_survived(tmp_path: Path)
             summary = {"seed": seed, "iterations": 1, "env_steps": 10}
             summary.update(final_mean_return=final[0], final_episode_length=final[1])
             write_json(folder / "summary.json", summary)
-    picked = hopper_report.extreme_seeds(tmp_path)
+    picked = replays.extreme_seeds(tmp_path)
     assert picked == {"best (seed 1)": tmp_path / "seed_1", "worst (seed 0)": tmp_path / "seed_0"}
 
 
@@ -421,8 +427,8 @@ def test_long_figure_runs_hoppers_algorithm_1_and_logo_at_three_million_steps() 
     """`hopper-long`: `hopper`'s Algorithm 1 of each family and its LOGO, with `hopper`'s
     tuned values, at 3·10⁶ steps a seed and an evaluation every 10⁵ steps."""
     fig = catalog.figure("hopper-long")
-    hopper = {catalog.entry_key(e): e for e in catalog.figure("hopper").entries}
-    assert [catalog.entry_key(e) for e in fig.entries] == [
+    hopper = {entry_key(e): e for e in catalog.figure("hopper").entries}
+    assert [entry_key(e) for e in fig.entries] == [
         "hopper/htspg-cauchy-alg1",
         "hopper/htspg-gaussian-alg1",
         "hopper/logo-gaussian",
@@ -431,10 +437,10 @@ def test_long_figure_runs_hoppers_algorithm_1_and_logo_at_three_million_steps() 
     for entry in fig.entries:
         assert entry.overrides["max_env_steps"] == 3_000_000
         assert entry.overrides["eval_every_steps"] == 100_000
-        same = hopper[catalog.entry_key(entry)]
+        same = hopper[entry_key(entry)]
         assert {k: v for k, v in entry.overrides.items() if k not in budget} == {
             k: v for k, v in same.overrides.items() if k not in budget
         }
-    keys = {catalog.entry_key(e) for e in fig.entries}
+    keys = {entry_key(e) for e in fig.entries}
     assert fig.comparisons and all(set(pair) <= keys for pair in fig.comparisons)
-    assert catalog.tuned_source("hopper-long") == "hopper"
+    assert catalog.declared("hopper-long").tuned_source == "hopper"

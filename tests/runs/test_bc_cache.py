@@ -178,16 +178,16 @@ def test_reproduce_shares_the_fits_of_a_figure_with_demonstrations(
     """`htspg reproduce hopper --out OUT` links OUT/hopper/runs/hopper/.bc-fits to
     OUT/.bc-fits/hopper before it trains; a figure without a warm start gets no link."""
     from htspg import cli
-    from htspg.figures import figure
+    from htspg.figures import reproduce
 
     ran: list[Path] = []
 
-    def run_figure(fig: figure.Figure, out: Path, **kwargs: object) -> None:
+    def run_figure(fig: reproduce.Figure, out: Path, **kwargs: object) -> None:
         ran.append(out)
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{fig.name}.md").write_text("")
 
-    monkeypatch.setattr(figure, "run_figure", run_figure)
+    monkeypatch.setattr(reproduce, "run_figure", run_figure)
     for name in ("hopper", "sparse-1d"):
         assert cli.main(["reproduce", name, "--quick", "--out", str(tmp_path)]) == 0
     assert ran == [tmp_path / "hopper", tmp_path / "sparse-1d"]

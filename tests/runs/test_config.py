@@ -277,3 +277,18 @@ def test_the_variants_are_off_by_default() -> None:
             assert getattr(config, key) == value, key
     for key, value in EARLIER_ALGO_VALUES.items():
         assert config.to_json()["algo_params"][key] == value, key
+
+
+def test_the_config_checks_what_a_learner_declares_it_needs() -> None:
+    """A learner states its needs as data (a step budget, the families it trains with its
+    settings) and the config checks them: SB3 without a step budget, or rl-zoo3's Gaussian
+    settings with another family, is one clear error."""
+    from htspg.runs.learners import SB3PPO, SB3SAC, ZOO_LIMIT
+
+    assert SB3PPO.needs_step_budget and SB3SAC.needs_step_budget
+    assert SB3PPO().policy_limit is None and SB3SAC(zoo=True).policy_limit == ZOO_LIMIT
+    with pytest.raises(HtspgError, match="sb3-ppo needs a step budget: max_env_steps >= 1"):
+        make_config("mcc", "sb3-ppo", "gaussian", max_env_steps=0, iterations=3)
+    with pytest.raises(HtspgError, match="Gaussian policy, not cauchy; use --policy gaussian"):
+        make_config("mcc", "sb3-sac", "cauchy", zoo=True, max_env_steps=100)
+    assert make_config("mcc", "sb3-sac", "gaussian", zoo=True, max_env_steps=100).learner().zoo

@@ -18,10 +18,12 @@ from htspg.engine.grid import Job  # noqa: E402
 from htspg.envs import ENV_IDS, make_task  # noqa: E402
 from htspg.errors import HtspgError  # noqa: E402
 from htspg.figures import catalog  # noqa: E402
-from htspg.figures.figure import Entry, Figure, summarize_figure  # noqa: E402
+from htspg.figures.figure import Entry, Figure, StepBudget  # noqa: E402
+from htspg.figures.options import with_peers  # noqa: E402
+from htspg.figures.reproduce import summarize_figure  # noqa: E402
 from htspg.runs import sb3_trainer  # noqa: E402
 from htspg.runs.config import make_config  # noqa: E402
-from htspg.runs.defaults import EVALUATIONS_PER_RUN  # noqa: E402
+from htspg.runs.defaults import EVALUATIONS_PER_RUN, load_tuned  # noqa: E402
 from htspg.runs.train import train  # noqa: E402
 
 SUMMARY_KEYS = {
@@ -51,7 +53,7 @@ def _tiny_figure(env: str, steps: int, every: int) -> Figure:
         "HT-SPG vs the SB3 peers at a tiny budget",
         (Entry(env, "htspg", "cauchy", {"sigma": 0.05, **_tiny(steps, every)}),),
     )
-    return catalog.with_peers(base)
+    return with_peers(base)
 
 
 def test_peer_configs_are_validated() -> None:
@@ -69,18 +71,18 @@ def test_peer_configs_are_validated() -> None:
 
 def test_with_peers_adds_ppo_and_sac_with_the_panel_budget() -> None:
     fig = catalog.figure("sparse-1d", quick=True)
-    added = catalog.with_peers(fig).entries[len(fig.entries) :]
+    added = with_peers(fig).entries[len(fig.entries) :]
     assert [(e.env, e.algo) for e in added] == [
         (env, algo) for env in ("mario", "pmc", "pendulum") for algo in ("sb3-ppo", "sb3-sac")
     ]
     for entry in added:
-        budget = catalog.budget_overrides(entry.env, quick=True)
+        budget = StepBudget().task_values(entry.env, "quick")
         assert entry.policy == "gaussian"
         assert entry.overrides["max_env_steps"] == budget["max_env_steps"]
         assert entry.overrides["eval_every_steps"] == budget["eval_every_steps"]
     # the parametrization figure has no task panel of its own: nothing to add
     param = catalog.figure("parametrization", quick=True)
-    assert catalog.with_peers(param) is param
+    assert with_peers(param) is param
 
 
 def test_missing_sb3_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -173,7 +175,7 @@ def test_peer_figure_on_mario_at_2000_steps(tmp_path: Path) -> None:
     """The tiny end-to-end check of the brief: 2000 steps, 2 seeds, evaluations every 1000."""
     steps, every, seeds = 2000, 1000, (0, 1)
     fig = _tiny_figure("mario", steps, every)
-    from htspg.figures.figure import run_figure
+    from htspg.figures.reproduce import run_figure
 
     results = run_figure(fig, tmp_path, seeds=seeds, progress=False)
     _check_runs(tmp_path, "mario", seeds, steps, every)
@@ -183,7 +185,7 @@ def test_peer_figure_on_mario_at_2000_steps(tmp_path: Path) -> None:
 
 
 def test_peers_heavy_tailed_figure_gives_ppo_three_families_at_the_1d_budgets() -> None:
-    tuned = catalog.load_tuned("sparse-1d")["entries"]
+    tuned = load_tuned("sparse-1d")["entries"]
     for quick, steps in ((False, 1_000_000), (True, 100_000)):
         fig = catalog.figure("peers-heavy-tailed", quick=quick)
         assert [(e.env, e.algo, e.policy) for e in fig.entries] == [
@@ -201,7 +203,7 @@ def test_peers_heavy_tailed_figure_gives_ppo_three_families_at_the_1d_budgets() 
             assert entry.overrides["eval_every_steps"] == steps // EVALUATIONS_PER_RUN
             if entry.algo == "htspg":  # the reference runs sparse-1d's tuned step size
                 assert entry.overrides["lr"] == tuned[f"{entry.env}/htspg-cauchy"]["chosen"]["lr"]
-    assert catalog.with_peers(fig) is fig  # it has its peers already
+    assert with_peers(fig) is fig  # it has its peers already
     assert "a tenth" in catalog.figure("peers-heavy-tailed", quick=True).description
 
 

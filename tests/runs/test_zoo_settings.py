@@ -78,7 +78,7 @@ def test_a_zoo_ppo_run_normalizes_and_records_its_source(tmp_path: Path) -> None
 
 
 def test_the_figures_zoo_budgets_are_rl_zoo3s_own() -> None:
-    from htspg.figures.catalog import ZOO_BUDGETS
+    from htspg.figures.catalog.beyond_paper import ZOO_BUDGETS
 
     for algo, steps in ZOO_BUDGETS.items():
         assert _yaml(algo)["n_timesteps"] == steps

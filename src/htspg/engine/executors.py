@@ -180,6 +180,12 @@ class Reporter:
         print(line, file=self.stream, flush=True)
 
 
+#: the jobs an executor is handed to run, each with its index in the caller's list
+Todo = list[tuple[int, "Job"]]
+#: what an executor calls with each result as it comes in (a :class:`Reporter`)
+OnResult = Callable[[JobResult], None]
+
+
 class Executor(ABC):
     """Runs jobs; subclasses say where. ``run`` is the whole interface."""
 
@@ -214,12 +220,7 @@ class Executor(ABC):
         return results  # type: ignore[return-value]
 
     @abstractmethod
-    def _execute(
-        self,
-        todo: list[tuple[int, Job]],
-        report: Callable[[JobResult], None],
-        progress: bool,
-    ) -> dict[int, JobResult]:
+    def _execute(self, todo: Todo, report: OnResult, progress: bool) -> dict[int, JobResult]:
         """Run ``todo`` (index, job) pairs; call ``report`` as each finishes."""
 
 
@@ -228,12 +229,7 @@ class InProcessExecutor(Executor):
 
     name = "inprocess"
 
-    def _execute(
-        self,
-        todo: list[tuple[int, Job]],
-        report: Callable[[JobResult], None],
-        progress: bool,
-    ) -> dict[int, JobResult]:
+    def _execute(self, todo: Todo, report: OnResult, progress: bool) -> dict[int, JobResult]:
         out: dict[int, JobResult] = {}
         for i, job in todo:
             out[i] = JobResult.from_data(job, run_job(job, progress=progress))
@@ -287,12 +283,7 @@ class ProcessExecutor(Executor):
             raise HtspgError(f"workers={self.workers} must be >= 1")
         self.max_retries = max_retries
 
-    def _execute(
-        self,
-        todo: list[tuple[int, Job]],
-        report: Callable[[JobResult], None],
-        progress: bool,
-    ) -> dict[int, JobResult]:
+    def _execute(self, todo: Todo, report: OnResult, progress: bool) -> dict[int, JobResult]:
         out: dict[int, JobResult] = {}
         pending = dict(todo)
         context = multiprocessing.get_context("spawn")
@@ -408,12 +399,7 @@ class RayExecutor(Executor):
             )
         self.address, self.num_cpus, self.max_retries = address, num_cpus, max_retries
 
-    def _execute(
-        self,
-        todo: list[tuple[int, Job]],
-        report: Callable[[JobResult], None],
-        progress: bool,
-    ) -> dict[int, JobResult]:
+    def _execute(self, todo: Todo, report: OnResult, progress: bool) -> dict[int, JobResult]:
         ray = _ray_module()
         runtime_env = {"env_vars": dict(SINGLE_THREAD_ENV)}
         started_here = not ray.is_initialized()

@@ -6,14 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import (
-    Array,
-    BatchedTaskEnv,
-    SparseTask1D,
-    Transition,
-    compilable,
-    float_field,
-)
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, compilable, float_field
 
 
 @compilable

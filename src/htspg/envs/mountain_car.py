@@ -7,14 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import (
-    Array,
-    BatchedTaskEnv,
-    SparseTask1D,
-    Transition,
-    compilable,
-    float_field,
-)
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, compilable, float_field
 
 NEAR_GOAL_HEIGHT = 5.481
 FAR_GOAL_HEIGHT = 124.0

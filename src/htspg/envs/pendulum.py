@@ -7,14 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from htspg.envs.base import (
-    Array,
-    BatchedTaskEnv,
-    SparseTask1D,
-    Transition,
-    compilable,
-    float_field,
-)
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, compilable, float_field
 
 MAX_SPEED = 8.0
 MAX_TORQUE = 2.0

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from htspg.figures.curves import SeedCurves
+from htspg.figures.seed_curves import SeedCurves
 from htspg.stats import (
     mean_interval,
     probability_of_improvement,

@@ -7,31 +7,13 @@ The statistics over these arrays are in :mod:`htspg.stats`; the figures in
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from htspg.errors import HtspgError
+from htspg.figures.seed_curves import Array, SeedCurves
 from htspg.runs.files import read_seed
-
-Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class SeedCurves:
-    """One configuration's evaluation curves, every seed on the same environment-step grid."""
-
-    label: str
-    steps: Array
-    success: Array  # [n_seeds, n_grid]
-    returns: Array  # [n_seeds, n_grid]
-    summaries: list[dict]
-    raw: list[tuple[Array, Array]]  # per seed: (env_steps, eval success) of every evaluation
-    # the deterministic policy's (eval_det_*), where every seed's evaluations have them
-    det_success: Array | None = None
-    det_returns: Array | None = None
 
 
 def seed_folders(config_dir: Path) -> list[Path]:

@@ -16,7 +16,10 @@ from typing import Any
 import numpy as np
 
 from htspg.errors import HtspgError
-from htspg.figures.curves import SeedCurves, load_curves
+from htspg.figures.curves import load_curves
+from htspg.figures.plots import plot_learning_curves
+from htspg.figures.reproduce import task_panel
+from htspg.figures.seed_curves import SeedCurves
 from htspg.runs.evaluation import MODES
 from htspg.runs.folder import load_run, read_config, seed_dirs
 
@@ -62,8 +65,6 @@ def evaluate_run_dir(
 def plot_dir(path: Path, out: Path | None, statistic: str, warn: Warn = warn_stderr) -> Path:
     """Plot every configuration (folder of seed folders) under ``path``, one panel per task;
     a seed folder that cannot be read is left out with a ``warn`` line."""
-    from htspg.figures.figure import task_panel
-    from htspg.figures.plots import plot_learning_curves
 
     skipped: list[tuple[Path, str]] = []
     configs: dict[Path, tuple[str, list[Path]]] = {}

@@ -12,7 +12,7 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import matplotlib
 
@@ -21,10 +21,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from htspg.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
+from htspg.figures.seed_curves import SeedCurves  # noqa: E402
 from htspg.stats import bootstrap_ci, steps_to_threshold  # noqa: E402
-
-if TYPE_CHECKING:
-    from htspg.figures.curves import SeedCurves
 
 Array = np.ndarray
 #: a learning-curve figure's height: its two rows of panels and the title, plus one

@@ -18,15 +18,12 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from htspg.errors import HtspgError
-
-if TYPE_CHECKING:
-    from htspg.runs.folder import FinishedRun
+from htspg.runs.folder import FinishedRun, load_run
 
 Frame = NDArray[np.uint8]
 
@@ -44,8 +41,6 @@ class Episode:
 def renderable_run(run_dir: Path | str) -> FinishedRun:
     """A seed folder (or the first seed of a configuration folder) written by ``train``, of a
     task that can be rendered, read back."""
-    from htspg.runs.folder import load_run
-
     folder = Path(run_dir)
     if not (folder / "config.json").exists():
         seeds = sorted(folder.glob("seed_*"))
@@ -62,7 +57,7 @@ def renderable_run(run_dir: Path | str) -> FinishedRun:
 
 
 def play(
-    run_dir: Path | str,
+    run: FinishedRun,
     *,
     seed: int = 0,
     every: int = 1,
@@ -70,14 +65,14 @@ def play(
     size: int = 240,
     deterministic: bool = False,
 ) -> Episode:
-    """Play one episode of a run's final policy, rendering every ``every``-th step (its
-    stochastic policy, or with ``deterministic`` its location: the noise set to zero)."""
+    """Play one episode of a finished run's final policy (:func:`renderable_run` reads one),
+    rendering every ``every``-th step (its stochastic policy, or with ``deterministic`` its
+    location: the noise set to zero)."""
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     import gymnasium as gym
 
     import htspg.envs  # noqa: F401  (registers the tasks' Gymnasium ids)
 
-    run = renderable_run(run_dir)
     policy, task = run.policy, run.task
     actor = policy.numpy_actor(run.theta[None])
     rng = np.random.default_rng(seed)
@@ -215,7 +210,7 @@ def gif_name(label: str) -> str:
 
 
 def strip(
-    path: Path | str, runs: dict[str, Path], seed: int = 0, gif_dir: Path | None = None
+    path: Path | str, runs: dict[str, FinishedRun], seed: int = 0, gif_dir: Path | None = None
 ) -> dict[str, int]:
     """Render one episode of each run, write the strip (and, with ``gif_dir``, each episode
     as a GIF named by :func:`gif_name`), return the steps each survived."""
@@ -259,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
     # a label may hold "=" (ν=2); htspg's run folders never do: split at the last one
     runs = dict(item.rsplit("=", 1) for item in args.runs)
     gif_dir = Path(args.gifs) if args.gifs else None
-    survived = strip(args.out, {k: Path(v) for k, v in runs.items()}, args.seed, gif_dir)
+    finished = {label: renderable_run(folder) for label, folder in runs.items()}
+    survived = strip(args.out, finished, args.seed, gif_dir)
     print(json.dumps(survived))
     return 0
 

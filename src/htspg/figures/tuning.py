@@ -1,20 +1,18 @@
 """Equal-budget tuning of every entry of a figure on seeds that are never reported.
 
-Each tuned entry gets the same candidates (:func:`catalog.tuning_candidates`), each run on
-the tuning seeds with a quarter of the figure's step budget (``beyond-paper``, whose budgets
-are small already: all of it, :data:`catalog.FULL_BUDGET_TUNING`; ``hopper-heavy-tailed``:
-half, :data:`catalog.TUNING_FACTORS`; ``hopper``: 200 iterations,
-:data:`catalog.TUNING_ITERATIONS`). The SB3 peers are not tuned (they run SB3's defaults, or
-rl-zoo3's tuned values), nor are a figure's :data:`catalog.NOT_TUNED` entries (which run
-another entry's tuned values, or their own settings). A search may have stages: a later
-stage's candidates are built around the best of the earlier ones (``hopper``: the policy
-scale first, then the step size at that scale), and a candidate run before is not run
-again. An entry of :data:`catalog.TUNED_AFTER` is searched after its source, at the source's
-winner (``hopper``: + constant guidance's weight). ``only`` (``htspg tune FIG --entry KEY``)
-tunes some entries again and keeps the others' stored records. The candidate with the
-highest mean final success rate wins (ties: the higher mean final return, then the first
-listed; ``hopper``: the return first, :data:`catalog.TUNING_SCORES`). The result, with every
-candidate's score and the command that produced it, is written to
+A figure declares how it is tuned (``Figure.tuning``, a :class:`~htspg.figures.figure.Tuning`)
+and at what budget (its ``budget`` at size ``tuning``: most figures their ``--quick`` one).
+Each tuned entry gets the same candidates (:meth:`Tuning.candidates`), each run on the
+tuning seeds. The SB3 peers are not tuned (they run SB3's defaults, or rl-zoo3's tuned
+values), nor are the figure's ``not_tuned`` entries (which run another entry's tuned
+values, or their own settings). A search may have stages: a later stage's candidates are
+built around the best of the earlier ones (``hopper``: the policy scale first, then the
+step size at that scale), and a candidate run before is not run again. An entry of the
+tuning's ``after`` is searched after its source, at the source's winner (``hopper``: +
+constant guidance's weight). ``only`` (``htspg tune FIG --entry KEY``) tunes some entries
+again and keeps the others' stored records. The candidate with the best mean of the
+tuning's first ``score`` key wins (ties: the second, then the first listed). The result,
+with every candidate's score and the command that produced it, is written to
 ``src/htspg/data/tuned/<figure>.json``, which ``htspg reproduce`` then applies.
 """
 
@@ -31,6 +29,13 @@ from htspg.engine.executors import Executor, InProcessExecutor, JobResult
 from htspg.engine.grid import Job, split_jobs
 from htspg.errors import HtspgError
 from htspg.figures import catalog
+from htspg.figures.figure import (
+    DEFAULT_TUNING_SCORE,
+    REPORT_SEEDS,
+    TUNING_SEEDS,
+    Tuning,
+    entry_key,
+)
 from htspg.runs.config import make_config
 from htspg.runs.defaults import TUNED_DIR, read_tuned
 from htspg.runs.files import write_json
@@ -55,25 +60,25 @@ def tuning_jobs(
     """(entry key, candidate index, candidate, job) for every new candidate of every tuned
     entry at ``stage`` (only those of ``keys``, when given): after stage 0, around each
     entry's best so far (``earlier``: entry key → its record, :func:`_choose`), leaving out
-    candidates it has run; a :data:`catalog.TUNED_AFTER` entry at its source's winner in
+    candidates it has run; an entry of the tuning's ``after`` at its source's winner in
     ``earlier``. A candidate's index counts on across the stages, so its tag (``cand<i>``)
     names one run folder. A job trains ``seeds_per_job`` of the seeds together (None: all)."""
-    reduced = name not in catalog.FULL_BUDGET_TUNING
-    fig = catalog.figure(name, quick=reduced, tuned=False, tuning=reduced)
+    tuning = tuning_of(name)
+    fig = catalog.figure(name, tuned=False, tuning=True)
     earlier = earlier or {}
     jobs = []
-    for entry in catalog.tuned_entries(fig):
-        key = catalog.entry_key(entry)
+    for entry in tuning.tuned(fig.entries):
+        key = entry_key(entry)
         if keys is not None and key not in keys:
             continue
-        if catalog.missing_source(name, key, earlier):
+        if tuning.missing_source(key, earlier):
             continue  # it waits for its source's winner
-        inherited = catalog.inherited_values(name, key, earlier)
+        inherited = tuning.inherited(key, earlier)
         before = [c["overrides"] for c in earlier.get(key, {}).get("candidates", [])]
         winner = earlier.get(key, {}).get("chosen")
         if stage and winner is None:
             continue
-        fresh = catalog.tuning_candidates(entry, name, stage, winner)
+        fresh = tuning.candidates(entry, stage, winner)
         fresh = [c for c in fresh if c not in before]
         for i, candidate in enumerate(fresh, start=len(before)):
             tag = "-".join(x for x in (entry.overrides.get("tag", ""), f"cand{i}") if x)
@@ -88,7 +93,7 @@ def tune(
     name: str,
     out: Path | str,
     *,
-    seeds: tuple[int, ...] = catalog.TUNING_SEEDS,
+    seeds: tuple[int, ...] = TUNING_SEEDS,
     executor: Executor | None = None,
     command: str = "",
     write_to: Path | None = None,
@@ -99,24 +104,29 @@ def tune(
     """Tune figure ``name``, stage after stage; write and return the chosen values with
     every candidate's score. ``only`` (entry keys) tunes those entries again and keeps the
     other entries' stored records; each retuned record then carries its own command and date."""
-    if set(seeds) & set(catalog.REPORT_SEEDS):
+    if set(seeds) & set(REPORT_SEEDS):
         raise HtspgError(
-            f"tuning seeds {list(seeds)} overlap the reported seeds {list(catalog.REPORT_SEEDS)}"
+            f"tuning seeds {list(seeds)} overlap the reported seeds {list(REPORT_SEEDS)}"
         )
-    if name in catalog.TUNED_FROM:
-        source = catalog.TUNED_FROM[name]
-        raise HtspgError(f"{name} runs the tuned values of {source}: run htspg tune {source}")
+    tuning = tuning_of(name)
     write_to = write_to or TUNED_DIR / f"{name}.json"
     stored = read_tuned(write_to) if only else {}
-    keys = _tuned_keys(name, only)
+    keys = _tuned_keys(name, tuning, only)
     entries = {k: v for k, v in stored.get("entries", {}).items() if k not in only}
-    score = catalog.TUNING_SCORES.get(name, catalog.DEFAULT_TUNING_SCORE)
+    score = tuning.score
     executor = executor or InProcessExecutor()
-    for round_keys in catalog.tuning_rounds(name, list(only) or keys):
-        _check_sources(name, round_keys, entries)
+    for round_keys in tuning.rounds(list(only) or keys):
+        _check_sources(name, tuning, round_keys, entries)
         entries.update(
             _search(
-                name, Path(out), seeds, round_keys, entries, executor, seeds_per_job, score,
+                name,
+                Path(out),
+                seeds,
+                round_keys,
+                entries,
+                executor,
+                seeds_per_job,
+                score,
                 progress,
             )
         )
@@ -138,16 +148,31 @@ def tune(
     return record
 
 
-def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
+def tuning_of(name: str) -> Tuning:
+    """How figure ``name`` is tuned; a figure that takes the tuned values of another, or none,
+    is an error naming what to tune instead."""
+    fig = catalog.declared(name)
+    if fig.tuned_from:
+        source = fig.tuned_from
+        raise HtspgError(f"{name} runs the tuned values of {source}: run htspg tune {source}")
+    if fig.tuning is None:
+        raise HtspgError(
+            f"{name} is not tuned (its entries run their defaults or another figure's tuned "
+            f"values); the figures tuned are {', '.join(catalog.tunable())}"
+        )
+    return fig.tuning
+
+
+def _tuned_keys(name: str, tuning: Tuning, only: tuple[str, ...]) -> list[str]:
     """The keys of figure ``name``'s tuned entries, in its order; ``only`` must name some."""
-    keys = [catalog.entry_key(e) for e in catalog.tuned_entries(catalog.figure(name, tuned=False))]
+    keys = [entry_key(e) for e in tuning.tuned(catalog.figure(name, tuned=False).entries)]
     unknown = [k for k in only if k not in keys]
     if unknown:
         raise HtspgError(
             f"--entry {unknown[0]} is not a tuned entry of {name}; its tuned entries are "
             f"{', '.join(keys)}"
         )
-    after = catalog.TUNED_AFTER.get(name, {})
+    after = tuning.after
     for key in (k for k, a in after.items() if a.source in only and k not in only):
         print(
             f"htspg: note: {key} keeps the values it was tuned with at the earlier winner of "
@@ -157,10 +182,12 @@ def _tuned_keys(name: str, only: tuple[str, ...]) -> list[str]:
     return keys
 
 
-def _check_sources(name: str, keys: list[str], entries: dict[str, dict[str, Any]]) -> None:
-    """Every :data:`catalog.TUNED_AFTER` entry of ``keys`` needs its source's winner."""
+def _check_sources(
+    name: str, tuning: Tuning, keys: list[str], entries: dict[str, dict[str, Any]]
+) -> None:
+    """Every entry of ``keys`` tuned after another needs its source's winner."""
     for key in keys:
-        source = catalog.missing_source(name, key, entries)
+        source = tuning.missing_source(key, entries)
         if source:
             raise HtspgError(
                 f"{key} is tuned at the winner of {source}, which has none stored: run "
@@ -209,7 +236,7 @@ def _collect(
     if failed:
         raise HtspgError(f"{len(failed)} tuning jobs failed; first: {failed[0].error}")
     # every record keeps both the success rate and the return, whichever ranks first
-    recorded = tuple(dict.fromkeys((*catalog.DEFAULT_TUNING_SCORE, *score)))
+    recorded = tuple(dict.fromkeys((*DEFAULT_TUNING_SCORE, *score)))
     for (key, index, candidate, _), res in zip(planned, results, strict=True):
         slot = scores.setdefault(key, {}).setdefault(
             index, {"overrides": candidate, "stage": stage, "values": {k: [] for k in recorded}}
@@ -221,14 +248,8 @@ def _collect(
 
 def tuning_budget(name: str) -> str:
     """What share of figure ``name``'s step budget per seed its tuning runs, in words."""
-    if name in catalog.FULL_BUDGET_TUNING:
-        return "the figure's environment-step budget per seed"
-    if name in catalog.TUNING_ITERATIONS:
-        return f"{catalog.TUNING_ITERATIONS[name]} iterations per seed"
-    entry = catalog.figure(name, tuned=False).entries[0]
-    share = catalog.TUNING_FACTORS.get(name, catalog.quick_factor(entry.env, name))
-    words = {0.5: "half", 0.25: "a quarter", 0.1: "a tenth"}.get(share, f"{share:g}")
-    return f"{words} of the figure's environment-step budget per seed"
+    fig = catalog.declared(name)
+    return fig.budget.words(fig.entries[0].env, "tuning")
 
 
 def _choose(by_index: dict[int, dict[str, Any]], score: tuple[str, ...]) -> dict[str, Any]:

@@ -170,9 +170,18 @@ class TrainConfig:
                 f"obs_norm: {self.algo} does not keep the observation statistics up to date; "
                 f"allowed with: {', '.join(keeping)}"
             )
-        if hasattr(learner, "check_run"):
-            learner.check_run(self)
+        self._check_needs(learner)
         return self
+
+    def _check_needs(self, learner: Any) -> None:
+        """What the learner declares it needs: a step budget, one of some policy families."""
+        budget = self.max_env_steps
+        has_budget = isinstance(budget, int) and not isinstance(budget, bool) and budget >= 1
+        if getattr(learner, "needs_step_budget", False) and not has_budget:
+            raise HtspgError(f"{self.algo} needs a step budget: max_env_steps >= 1")
+        limit = getattr(learner, "policy_limit", None)
+        if limit is not None and self.policy not in limit.families:
+            raise HtspgError(f"{limit.reason}, not {self.policy}; use --policy {limit.families[0]}")
 
     def get(self, name: str) -> Any:
         """The value of a run-level field, an algorithm hyperparameter or a family parameter."""

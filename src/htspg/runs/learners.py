@@ -1,5 +1,9 @@
 """Every learner a run can name, with the class of its hyperparameters and its trainer.
 
+A learner says what it needs of a run as data — ``needs_step_budget``, ``policy_limit``
+(the families it trains), ``updates_observation_stats`` — and the run's configuration
+checks it (:meth:`htspg.runs.config.TrainConfig.validate`): nothing here reads a config.
+
 htspg's own algorithms (:data:`htspg.algorithms.ALGORITHMS`) are trained by the native runner;
 the Stable-Baselines3 peers (``sb3-ppo``, ``sb3-sac``, with SB3's default hyperparameters) by
 :mod:`htspg.runs.sb3_trainer`. The trainers themselves are looked up by name in
@@ -9,14 +13,24 @@ the Stable-Baselines3 peers (``sb3-ppo``, ``sb3-sac``, with SB3's default hyperp
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar, NamedTuple
 
 from htspg.algorithms import ALGORITHMS
-from htspg.errors import HtspgError, choice_error
+from htspg.errors import choice_error
 from htspg.params import check_layers
 
-if TYPE_CHECKING:
-    from htspg.runs.config import TrainConfig
+
+class PolicyLimit(NamedTuple):
+    """The policy families a learner trains with its settings, and why only those."""
+
+    families: tuple[str, ...]
+    reason: str
+
+
+#: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy
+ZOO_LIMIT = PolicyLimit(
+    ("gaussian",), "zoo: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy"
+)
 
 
 @dataclass
@@ -30,11 +44,13 @@ class SB3PPO:
     rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-ppo"
+    #: SB3 trains to a step budget (``max_env_steps``), not to a number of iterations
+    needs_step_budget: ClassVar[bool] = True
 
-    def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy."""
-        _check_budget(config)
-        _check_zoo(self.zoo, config)
+    @property
+    def policy_limit(self) -> PolicyLimit | None:
+        """The families it trains with these settings (None: every one)."""
+        return ZOO_LIMIT if self.zoo else None
 
 
 @dataclass
@@ -53,28 +69,16 @@ class SB3SAC:
     net_arch replaces this one)"""
 
     name: ClassVar[str] = "sb3-sac"
+    #: SB3 trains to a step budget (``max_env_steps``), not to a number of iterations
+    needs_step_budget: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         check_layers("net_arch", self.net_arch)
 
-    def check_run(self, config: TrainConfig) -> None:
-        """SB3 trains to a step budget; rl-zoo3's settings are of its Gaussian policy."""
-        _check_budget(config)
-        _check_zoo(self.zoo, config)
-
-
-def _check_zoo(zoo: bool, config: TrainConfig) -> None:
-    if zoo and config.policy != "gaussian":
-        raise HtspgError(
-            f"zoo: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy, not "
-            f"{config.policy}; use --policy gaussian"
-        )
-
-
-def _check_budget(config: TrainConfig) -> None:
-    budget = config.max_env_steps
-    if isinstance(budget, bool) or not (isinstance(budget, int) and budget >= 1):
-        raise HtspgError(f"{config.algo} needs a step budget: max_env_steps >= 1")
+    @property
+    def policy_limit(self) -> PolicyLimit | None:
+        """The families it trains with these settings (None: every one)."""
+        return ZOO_LIMIT if self.zoo else None
 
 
 #: the Stable-Baselines3 peers by name (trainer ``sb3``; the optional extra ``htspg[sb3]``)
@@ -101,4 +105,13 @@ def trainer_name(algo: str) -> str:
     return "sb3" if algo in PEERS else "native"
 
 
-__all__ = ["PEERS", "SB3PPO", "SB3SAC", "learner_names", "params_class", "trainer_name"]
+__all__ = [
+    "PEERS",
+    "SB3PPO",
+    "SB3SAC",
+    "ZOO_LIMIT",
+    "PolicyLimit",
+    "learner_names",
+    "params_class",
+    "trainer_name",
+]
