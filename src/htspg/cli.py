@@ -89,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
         _add_demonstrations,
     ):
         add(sub)
+    # the help lists the commands without the old names, which still parse
+    sub.metavar = "{" + ",".join(a.dest for a in sub._choices_actions) + "}"
     return parser
 
 
@@ -270,13 +272,24 @@ def _add_sweep(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
 
-def _add_demonstrations(sub: Any) -> None:
-    from htspg.demos import DEFAULT_PATH
+#: old command names kept as hidden aliases for a release: old name → the command's name
+RENAMED_COMMANDS = {"demos": "demonstrations"}
 
+
+def _add_demonstrations(sub: Any) -> None:
     d = sub.add_parser(
         "demonstrations",
         help="make or show the Sparse Hopper demonstrations (docs/design.md §5)",
     )
+    _add_demonstrations_commands(d)
+    # htspg 0.1's name: parsed the same, absent from the help (a parser given no help= is
+    # not listed)
+    _add_demonstrations_commands(sub.add_parser("demos"))
+
+
+def _add_demonstrations_commands(d: argparse.ArgumentParser) -> None:
+    from htspg.demos import DEFAULT_PATH
+
     ds = d.add_subparsers(dest="demonstrations_command", required=True)
     m = ds.add_parser(
         "make",
@@ -334,6 +347,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in RENAMED_COMMANDS:
+        new = RENAMED_COMMANDS[args.command]
+        print(
+            f"htspg: note: `htspg {args.command}` is deprecated; it is `htspg {new}` now",
+            file=sys.stderr,
+        )
+        args.command = new
     command = {
         "train": _train,
         "evaluate": _evaluate,
@@ -445,7 +465,7 @@ def _seed_list(text: str) -> tuple[int, ...]:
 def _reproduce(args: argparse.Namespace) -> int:
     from htspg.engine.executors import make_executor
     from htspg.figures import catalog
-    from htspg.figures.options import with_backend, with_peers
+    from htspg.figures.options import with_backend, with_peers, zoo_available
     from htspg.figures.reproduce import run_figure
     from htspg.runs.bc_cache import CACHE_FOLDER, share_fits
     from htspg.runs.defaults import load_tuned
@@ -458,7 +478,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         from htspg.runs.sb3_trainer import require_sb3
 
         require_sb3()
-    figures = [_zoo_available(fig) for fig in figures]
+    figures = [zoo_available(fig) for fig in figures]
     if args.with_peers:
         peered = [with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
@@ -480,24 +500,6 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"wrote {out / (fig.name + '.png')} and {out / (fig.name + '.md')}", file=sys.stderr)
         print((out / f"{fig.name}.md").read_text())
     return 0
-
-
-def _zoo_available(fig: Any) -> Any:
-    """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
-    import importlib.util
-
-    from htspg.figures.options import without_zoo
-
-    if importlib.util.find_spec("rl_zoo3") is not None:
-        return fig
-    lean = without_zoo(fig)
-    if lean.entries != fig.entries:
-        print(
-            f"note: rl-zoo3 is not installed; {fig.name}'s rl-zoo3 rows are left out "
-            "(pip install 'htspg[zoo]')",
-            file=sys.stderr,
-        )
-    return lean
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -546,7 +548,9 @@ def _demonstrations(args: argparse.Namespace) -> int:
     from htspg.demos import Demonstrations, describe, make_demonstrations
 
     if args.demonstrations_command == "make":
-        command = " ".join(["htspg", *sys.argv[1:]]) if sys.argv[1:2] == [args.command] else ""
+        # the command as typed, under the command's current name
+        typed = sys.argv[1:2] in ([args.command], *([old] for old in RENAMED_COMMANDS))
+        command = " ".join(["htspg", args.command, *sys.argv[2:]]) if typed else ""
         names = ("seed", "max_steps", "target_return", "window", "episodes")
         values = {name: getattr(args, name) for name in names}
         demos = make_demonstrations(args.out, command=command, **values)

@@ -4,6 +4,8 @@ the rl-zoo3 anchors where rl-zoo3 is not installed."""
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from dataclasses import replace
 
 from htspg.envs import TASKS
@@ -69,3 +71,17 @@ def without_zoo(fig: Figure) -> Figure:
     keys = {entry_key(e) for e in keep}
     pairs = tuple(p for p in fig.comparisons if set(p) <= keys)
     return replace(fig, entries=keep, comparisons=pairs)
+
+
+def zoo_available(fig: Figure) -> Figure:
+    """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
+    if importlib.util.find_spec("rl_zoo3") is not None:
+        return fig
+    lean = without_zoo(fig)
+    if lean.entries != fig.entries:
+        print(
+            f"note: rl-zoo3 is not installed; {fig.name}'s rl-zoo3 rows are left out "
+            "(pip install 'htspg[zoo]')",
+            file=sys.stderr,
+        )
+    return lean

@@ -21,8 +21,14 @@ from htspg.figures.schedule import fits_first
 from htspg.figures.seed_curves import SeedCurves
 from htspg.runs.config import TrainConfig, make_config
 from htspg.runs.files import write_json
-from htspg.runs.folder import config_dir
-from htspg.stats import late_fluctuation, mean_interval, seed_fraction, steps_to_threshold
+from htspg.runs.folder import config_dir, recorded_versions
+from htspg.stats import (
+    MEAN_INTERVAL_NOTE,
+    late_fluctuation,
+    mean_interval,
+    seed_fraction,
+    steps_to_threshold,
+)
 
 
 def figure_jobs(
@@ -132,6 +138,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     metric_folders: dict[str, dict[str, Path]] = {}
     traps: dict[str, str] = {}  # summary key → table heading, of the tasks' traps
     compared: list[Compared] = []
+    config_folders: list[Path] = []
     results: dict[str, Any] = {
         "figure": figure.name,
         "description": figure.description,
@@ -140,6 +147,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
     for entry in figure.entries:
         config = make_config(entry.env, entry.algo, entry.policy, seeds=seeds, **entry.overrides)
         folder = config_dir(out / "runs", config)
+        config_folders.append(folder)
         curves = load_curves(folder, entry.display())
         panel = entry.panel or config.env
         panels.setdefault(panel, []).append(curves)
@@ -155,6 +163,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         results["entries"].append(
             _entry_results(entry, config, panel, curves, figure.threshold, trap)
         )
+    # which package versions made the figure's seeds (htspg.versions)
+    results["versions"] = recorded_versions(config_folders)
     figure_panels = [task_panel(p, panel_envs[p], curves) for p, curves in panels.items()]
     plot_learning_curves(figure_panels, out / f"{figure.name}.png")
     body = results_table(figure_panels, figure.threshold, traps)
@@ -169,8 +179,8 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         body,
         "Final success rate: fresh fixed-length evaluation episodes of the final stochastic "
         "policy (the deterministic columns: of its location, the noise set to zero; SB3: "
-        "predict(deterministic=True)); means over seeds with 95% percentile-bootstrap "
-        "intervals.\n",
+        f"predict(deterministic=True)); means over seeds with {MEAN_INTERVAL_NOTE}; Wilson "
+        "intervals for fractions of seeds.\n",
     )
     for env, folders in metric_folders.items():
         results[env] = hopper_outputs(

@@ -181,7 +181,10 @@ class TrainConfig:
             raise HtspgError(f"{self.algo} needs a step budget: max_env_steps >= 1")
         limit = getattr(learner, "policy_limit", None)
         if limit is not None and self.policy not in limit.families:
-            raise HtspgError(f"{limit.reason}, not {self.policy}; use --policy {limit.families[0]}")
+            hint = f" {limit.hint}" if limit.hint else ""
+            raise HtspgError(
+                f"{limit.reason}, not {self.policy}; use --policy {limit.families[0]}{hint}"
+            )
 
     def get(self, name: str) -> Any:
         """The value of a run-level field, an algorithm hyperparameter or a family parameter."""

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
 from htspg.algorithms import ALGORITHMS
-from htspg.errors import choice_error
+from htspg.colored_noise import check_color
+from htspg.errors import HtspgError, choice_error
 from htspg.params import check_layers
 
 
@@ -25,12 +26,41 @@ class PolicyLimit(NamedTuple):
 
     families: tuple[str, ...]
     reason: str
+    hint: str = ""
+    """said after the way out, in parentheses"""
 
 
 #: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy
 ZOO_LIMIT = PolicyLimit(
     ("gaussian",), "zoo: rl-zoo3's tuned hyperparameters are of SB3's Gaussian policy"
 )
+
+
+def _exploration_limit(learner: SB3PPO | SB3SAC) -> PolicyLimit | None:
+    """The families a peer trains with its exploration settings (None: every one). Coloured
+    noise, gSDE, pink-noise-rl and rl-zoo3's settings exclude one another (an error at
+    validation); gSDE and pink-noise-rl are Gaussian."""
+    chosen = [
+        name
+        for name, on in (
+            ("noise_color", learner.noise_color > 0),
+            ("use_sde", learner.use_sde),
+            ("pink_noise", getattr(learner, "pink_noise", False)),
+            ("zoo", learner.zoo),
+        )
+        if on
+    ]
+    if len(chosen) > 1:
+        raise HtspgError(
+            f"{learner.name}: {' and '.join(chosen)} are different exploration noises; "
+            "choose one of them"
+        )
+    if chosen == ["zoo"]:
+        return ZOO_LIMIT
+    if chosen and chosen[0] in ("use_sde", "pink_noise"):
+        reason = f"{learner.name}: {chosen[0]} is a Gaussian exploration noise"
+        return PolicyLimit(("gaussian",), reason, "(noise_color colours every family)")
+    return None
 
 
 @dataclass
@@ -42,15 +72,24 @@ class SB3PPO:
     zoo: bool = False
     """train with rl-zoo3's tuned hyperparameters for the task's Gymnasium id, read from
     rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only)"""
+    noise_color: float = 0.0
+    """colour β of the exploration noise (0 white, 1 pink, 2 red): each environment's noise
+    a Gaussian 1/f^β sequence through the family's marginal, restarted at episode starts
+    (htspg.sb3.HeavyTailedPolicy, any family)"""
+    use_sde: bool = False
+    """SB3's gSDE (use_sde=True with SB3's other defaults; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-ppo"
     #: SB3 trains to a step budget (``max_env_steps``), not to a number of iterations
     needs_step_budget: ClassVar[bool] = True
 
+    def __post_init__(self) -> None:
+        self.noise_color = check_color(self.noise_color)
+
     @property
     def policy_limit(self) -> PolicyLimit | None:
         """The families it trains with these settings (None: every one)."""
-        return ZOO_LIMIT if self.zoo else None
+        return _exploration_limit(self)
 
 
 @dataclass
@@ -67,6 +106,15 @@ class SB3SAC:
     """train with rl-zoo3's tuned hyperparameters for the task's Gymnasium id, read from
     rl-zoo3's own hyperparameter file (needs htspg[zoo]; the Gaussian policy only; its
     net_arch replaces this one)"""
+    noise_color: float = 0.0
+    """colour β of the exploration noise (0 white, 1 pink, 2 red): each environment's noise
+    a Gaussian 1/f^β sequence through the family's marginal, restarted at episode starts
+    (htspg.sb3.HeavyTailedSACPolicy, any family)"""
+    use_sde: bool = False
+    """SB3's gSDE (use_sde=True with SB3's other defaults; the Gaussian policy only)"""
+    pink_noise: bool = False
+    """pink-noise-rl's PinkNoiseDist as its README installs it in SB3's SAC, unmodified (needs
+    htspg[pink]; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-sac"
     #: SB3 trains to a step budget (``max_env_steps``), not to a number of iterations
@@ -74,11 +122,12 @@ class SB3SAC:
 
     def __post_init__(self) -> None:
         check_layers("net_arch", self.net_arch)
+        self.noise_color = check_color(self.noise_color)
 
     @property
     def policy_limit(self) -> PolicyLimit | None:
         """The families it trains with these settings (None: every one)."""
-        return ZOO_LIMIT if self.zoo else None
+        return _exploration_limit(self)
 
 
 #: the Stable-Baselines3 peers by name (trainer ``sb3``; the optional extra ``htspg[sb3]``)
