@@ -4,7 +4,7 @@ docs/figures/*.results.json (every seed's final summary is stored there).
     PYTHONPATH=src .venv/bin/python benchmarks/claims_holm.py [--figures docs/figures]
 
 A figure that declares comparisons (``Figure.comparisons``) has its family: every declared pair
-× every measure of :data:`htspg.experiments.comparisons.MEASURES`, as its page's table lists
+× every measure of :data:`htspg.figures.comparisons.MEASURES`, as its page's table lists
 them. Each comparison's p is the two-sided Mann–Whitney U test of P(X > Y) = ½
 (:func:`htspg.stats.rank_test`, the test whose statistic is the probability of improvement),
 and Holm–Bonferroni adjusts it over the family (:func:`htspg.stats.holm`). A figure that

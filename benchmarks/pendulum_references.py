@@ -148,7 +148,7 @@ def main() -> None:
 
 def _init_rng(seed: int) -> np.random.Generator:
     """The generator the runner draws seed ``seed``'s θ0 from: the first of the streams
-    ``SeedSequence(seed)`` spawns (``init``, :data:`htspg.experiments.runfolder.STREAMS`)."""
+    ``SeedSequence(seed)`` spawns (``init``, :data:`htspg.runs.folder.STREAMS`)."""
     streams = np.random.SeedSequence(seed).spawn(len(STREAMS))
     return np.random.Generator(np.random.PCG64(streams[STREAMS.index("init")]))
 
