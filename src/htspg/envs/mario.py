@@ -7,14 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from htspg.envs.base import (
-    Array,
-    BatchedTaskEnv,
-    SparseTask1D,
-    Transition,
-    compilable,
-    float_field,
-)
+from htspg.envs.base import Array, BatchedTaskEnv, SparseTask1D, Transition, compilable, float_field
 from htspg.envs.drawing import AGENT, GOAL, TRACK, Canvas
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from htspg.figures.curves import SeedCurves
+from htspg.figures.seed_curves import SeedCurves
 from htspg.stats import (
     FAMILY_ALPHA,
     holm_family,
