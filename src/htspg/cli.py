@@ -191,6 +191,13 @@ def _add_reproduce(sub: Any) -> None:
         help="add Stable-Baselines3 PPO and SAC (default hyperparameters, the panel's step "
         "budget) to the sparse 1-D panels; needs htspg[sb3]",
     )
+    r.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        help="run only this task's entries of the figure (repeatable), into the same run "
+        "folders: the whole figure then reuses them",
+    )
     r.add_argument("--out", default="runs/reproduce", help="output folder")
     _add_backend_argument(r)
     r.add_argument(
@@ -474,6 +481,11 @@ def _reproduce(args: argparse.Namespace) -> int:
     names = catalog.reproduce_all() if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
     figures = [with_backend(fig, args.backend) for fig in figures]
+    if args.env:
+        from htspg.envs import canonical_env_name
+
+        tasks = [canonical_env_name(env) for env in args.env]
+        figures = [fig.only_tasks(tasks) for fig in figures]
     if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
         from htspg.runs.sb3_trainer import require_sb3
 

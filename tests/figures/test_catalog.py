@@ -163,7 +163,8 @@ def test_the_quick_versions_are_declared_by_the_figures() -> None:
     assert "hopper-snapshots: 40 iterations, not 400" in words
     assert "pendulum-long: a fortieth" in words
     assert describe.quick_seeds_help() == (
-        "default 10; with --quick, hopper, hopper-snapshots and hopper-long: 2; beyond-paper: 3"
+        "default 10; with --quick, hopper, hopper-snapshots, hopper-long and exploration-map: "
+        "2; beyond-paper: 3"
     )
     assert one_d.sparse_entries("mario")[0] == Entry("mario", "htspg", "cauchy")
 

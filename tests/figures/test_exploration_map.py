@@ -93,3 +93,22 @@ def test_the_heatmaps_draw_one_row_per_task_and_learner(tmp_path: Path) -> None:
     assert path.stat().st_size > 20_000
     with pytest.raises(HtspgError, match="no cells"):
         plot_heatmaps([], tmp_path / "empty.png", {}, {})
+
+
+def test_the_map_writes_its_heatmaps_profiles_and_page(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from htspg.figures.exploration_map import map_outputs
+
+    results = {"entries": [e for env in ("mcc", "pmc") for e in _results(env, 1.0)["entries"]]}
+    fig = SimpleNamespace(name="exploration-map", description="a test map")
+    shown = map_outputs(
+        fig, tmp_path, results, grid_algos=["sbx-sac"], task_sets=[("mcc", "pmc"),
+        ("mcc", "pmc", "ball-in-cup")], family_labels={"cauchy": "Cauchy"},
+    )  # fmt: skip
+    assert shown["best"]["mcc/SAC"]["label"] == "SAC (cauchy, β=2)"
+    assert list(shown["aggregates"]) == ["SAC over mcc, pmc"]  # nothing ran on ball-in-cup
+    page = (tmp_path / "exploration-map-map.md").read_text()
+    assert "## Aggregate: SAC over mcc, pmc" in page and "| SAC: SAC (SB3, gSDE) | 0.50" in page
+    assert (tmp_path / "exploration-map-heatmaps.png").stat().st_size > 20_000
+    assert (tmp_path / "exploration-map-profiles-sac-2-tasks.png").stat().st_size > 10_000

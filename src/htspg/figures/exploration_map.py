@@ -209,6 +209,85 @@ def plot_profiles(aggregates: Mapping[str, dict[str, Any]], path: Path, title: s
     _save(fig, path)
 
 
+def map_outputs(
+    figure: Any,
+    out: Path,
+    results: Mapping[str, Any],
+    *,
+    grid_algos: Sequence[str],
+    task_sets: Sequence[Sequence[str]],
+    family_labels: Mapping[str, str],
+) -> dict[str, Any]:
+    """The map's own files beside a figure's curves and tables: ``<name>-heatmaps.png``,
+    ``<name>-profiles-<learner>.png`` and ``<name>-map.md`` (the best cell per task and
+    learner, and per learner the IQM over each of ``task_sets`` that it ran on entirely);
+    returns what they show for ``results.json``."""
+    from htspg.envs import TASKS
+    from htspg.figures.plots import write_table
+
+    cells = read_cells(results, grid_algos)
+    titles = {name: task.title for name, task in TASKS.items()}
+    plot_heatmaps(cells, out / f"{figure.name}-heatmaps.png", titles, family_labels)
+    best = best_cells(cells)
+    lines = [
+        "## The best row per task and learner (final success, stochastic mode)",
+        "",
+        "| task: learner | best row | final success | deterministic |",
+        "|---|---|---|---|",
+    ]
+    for cell in best.values():
+        sto, det = (cell.interval(mode) for mode in MODES)
+        lines.append(
+            f"| {titles.get(cell.task, cell.task)}: {cell.learner} | {cell.label} | "
+            f"{_fmt(sto)} | {_fmt(det)} |"
+        )
+    aggregates, more = _aggregates(cells, task_sets, out, figure.name)
+    lines += more
+    write_table(out / f"{figure.name}-map.md", figure.description, "\n".join(lines) + "\n")
+    return {
+        "best": {key: {"label": c.label, "task": c.task} for key, c in best.items()},
+        "aggregates": {
+            name: {method: agg["iqm"] for method, agg in table.items()}
+            for name, table in aggregates.items()
+        },
+    }
+
+
+def _aggregates(
+    cells: Sequence[Cell], task_sets: Sequence[Sequence[str]], out: Path, name: str
+) -> tuple[dict[str, Any], list[str]]:
+    """Per learner and set of tasks it ran on entirely: the aggregate table, its profiles'
+    PNG and its markdown lines."""
+    lines: list[str] = []
+    aggregates: dict[str, Any] = {}
+    for learner in dict.fromkeys(c.learner for c in cells):
+        mine = [c for c in cells if c.learner == learner]
+        ran = {c.task for c in mine}
+        for tasks in task_sets:
+            if not set(tasks) <= ran:
+                continue
+            table = aggregate_table(score_matrices(mine, tasks))
+            if not table:
+                continue
+            over = f"{learner} over {', '.join(tasks)}"
+            aggregates[over] = table
+            slug = f"{learner.lower()}-{len(tasks)}-tasks"
+            plot_profiles(table, out / f"{name}-profiles-{slug}.png",
+                          f"Performance profiles: {over}")  # fmt: skip
+            lines += ["", f"## Aggregate: {over}", "",
+                      "IQM of every run's final success (stochastic mode) over the tasks, with "
+                      "its stratified-bootstrap 95% interval (rliable's estimators, "
+                      "htspg.aggregate).", "", "| method | IQM |", "|---|---|"]  # fmt: skip
+            ranked = sorted(table.items(), key=lambda kv: -kv[1]["iqm"]["mean"])
+            lines += [f"| {method} | {_fmt(agg['iqm'])} |" for method, agg in ranked]
+    return aggregates, lines
+
+
+def _fmt(stats: Mapping[str, Any]) -> str:
+    low, high = stats["ci95"]
+    return f"{stats['mean']:.2f} [{low:.2f}, {high:.2f}]"
+
+
 def _save(fig: Any, path: Path) -> None:
     import io
 
@@ -223,6 +302,7 @@ __all__ = [
     "Cell",
     "aggregate_table",
     "best_cells",
+    "map_outputs",
     "plot_heatmaps",
     "plot_profiles",
     "read_cells",

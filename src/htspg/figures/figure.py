@@ -8,12 +8,13 @@ name what to do: a figure says it here. The paper's figures are the values of
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal, NamedTuple, Protocol
 
 from htspg.envs import TASKS
+from htspg.errors import HtspgError
 from htspg.runs.config import defaults_for
 from htspg.runs.defaults import budget_values
 from htspg.runs.learners import PEERS
@@ -280,6 +281,10 @@ class Tuning:
         return [r for r in rounds if r]
 
 
+#: an extra output of a whole figure: given the figure, its output folder and its
+#: ``results.json`` so far, it writes its files and returns what they show (stored in
+#: ``results.json`` under the output's name)
+Output = Callable[["Figure", Path, dict[str, Any]], dict[str, Any]]
 #: an extra output of a figure with evaluation metrics (Sparse Hopper): given the output
 #: folder, the figure's name and its configuration folders by label, it writes its files and
 #: returns what they show, for the task's part of ``results.json``
@@ -311,6 +316,24 @@ class Figure:
     in_all: bool = False
     #: what it writes beside the curves of a task with evaluation metrics
     reports: tuple[Report, ...] = ()
+    #: what it writes from its whole ``results.json``, by name (the exploration map's
+    #: heatmaps and aggregate over tasks)
+    outputs: Mapping[str, Output] = field(default_factory=dict)
+
+    def only_tasks(self, tasks: Sequence[str]) -> Figure:
+        """The figure restricted to the entries of ``tasks`` (and the comparisons among them):
+        a part of it to run on its own, into the same run folders."""
+        unknown = sorted(set(tasks) - {e.env for e in self.entries})
+        if unknown:
+            known = sorted({e.env for e in self.entries})
+            raise HtspgError(
+                f"figure {self.name!r} has no task {', '.join(unknown)}; its tasks: "
+                f"{', '.join(known)}"
+            )
+        entries = tuple(e for e in self.entries if e.env in tasks)
+        keys = {entry_key(e) for e in entries}
+        pairs = tuple(p for p in self.comparisons if set(p) <= keys)
+        return replace(self, entries=entries, comparisons=pairs)
 
     @property
     def tuned_source(self) -> str:

@@ -186,5 +186,7 @@ def summarize_figure(figure: Figure, out: Path, seeds: tuple[int, ...]) -> dict[
         results[env] = hopper_outputs(
             figure.name, figure.description, out, folders, TASKS[env].metrics, figure.reports
         )
+    for name, output in figure.outputs.items():
+        results[name] = output(figure, out, results)
     write_json(out / "results.json", results)
     return results

@@ -1,9 +1,9 @@
 """The paper's figures (``htspg reproduce NAME``), one module per family of figures, each
 returning :class:`~htspg.figures.figure.Figure` values that carry their whole protocol:
-:mod:`.one_d` (the 1-D tasks), :mod:`.hopper` (Sparse Hopper), :mod:`.beyond_paper`. A figure
-of your own is added with :func:`register_figure` (docs/extending.md, recipe 4); a new
-family of htspg's (exploration maps, say) is one more module here, listed in
-:data:`FAMILIES`.
+:mod:`.one_d` (the 1-D tasks), :mod:`.hopper` (Sparse Hopper), :mod:`.beyond_paper`,
+:mod:`.exploration` (the exploration map). A figure of your own is added with
+:func:`register_figure` (docs/extending.md, recipe 4); a new family of htspg's is one more
+module here, listed in :data:`FAMILIES`.
 
 :func:`figure` gives a figure at a size — full, ``--quick`` or as its tuning runs it — with
 its budgets and, where stored, its tuned hyperparameters applied.
@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from htspg.errors import HtspgError, choice_error
-from htspg.figures.catalog import beyond_paper, hopper, one_d
+from htspg.figures.catalog import beyond_paper, exploration, hopper, one_d
 from htspg.figures.figure import Figure, Size, entry_key
 from htspg.runs.defaults import load_tuned
 
@@ -25,6 +25,7 @@ FAMILIES: list[Callable[[], tuple[Figure, ...]]] = [
     one_d.figures,
     hopper.figures,
     beyond_paper.figures,
+    exploration.figures,
 ]
 #: figures registered at run time (:func:`register_figure`), by name
 REGISTERED: dict[str, Figure] = {}
