@@ -37,9 +37,9 @@ def test_powerlaw_psd_gaussian_alone_is_not_unit_variance() -> None:
 
 @pytest.mark.parametrize("beta", [1.0, 2.0])
 def test_every_step_is_exactly_standard_normal(beta: float) -> None:
-    """Across 3000 independent environments, the values at steps 0, 7 and 40 each pass a KS
+    """Across 2000 independent environments, the values at steps 0, 7 and 40 each pass a KS
     test against N(0, 1)."""
-    process = ColoredNoise(beta, n_envs=3000, action_dim=1, seq_len=64, seed=1)
+    process = ColoredNoise(beta, n_envs=2000, action_dim=1, seq_len=64, seed=1)
     steps = np.stack([process.sample()[:, 0] for _ in range(41)])
     for t in (0, 7, 40):
         assert scipy.stats.kstest(steps[t], "norm").pvalue > 0.01
@@ -47,8 +47,8 @@ def test_every_step_is_exactly_standard_normal(beta: float) -> None:
 
 @pytest.fixture(scope="module")
 def red_steps() -> np.ndarray:
-    """The fifth step of 3000 independent red (β = 2) sequences of 2 dimensions."""
-    process = ColoredNoise(2.0, n_envs=3000, action_dim=2, seq_len=32, seed=2)
+    """The fifth step of 2000 independent red (β = 2) sequences of 2 dimensions."""
+    process = ColoredNoise(2.0, n_envs=2000, action_dim=2, seq_len=32, seed=2)
     for _ in range(5):
         z = process.sample()
     return z

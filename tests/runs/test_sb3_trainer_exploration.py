@@ -53,11 +53,11 @@ def test_each_competitor_trains_through_the_peer_path(
     """A tiny run of each: its folder, its summary at the budget, and sb3.json naming the
     policy and the action distribution it explored with."""
     net = {"net_arch": (16, 16)} if algo == "sb3-sac" else {}
-    config = make_config("pmc", algo, policy, seeds=(0,), tag="x", **net, **options, **TINY)
+    config = make_config("mario", algo, policy, seeds=(0,), tag="x", **net, **options, **TINY)
     summary = train(config, tmp_path, progress=False).summaries[0]
     assert summary["env_steps"] >= TINY["max_env_steps"]
     record = json.loads(
-        (tmp_path / "pmc" / f"{algo}-{policy}-x" / "seed_0" / "sb3.json").read_text()
+        (tmp_path / "mario" / f"{algo}-{policy}-x" / "seed_0" / "sb3.json").read_text()
     )
     assert record["policy"] == policy_class
     assert distribution in record["action_distribution"]
@@ -99,8 +99,8 @@ def test_evaluation_leaves_the_training_noise_where_it_was() -> None:
     """Evaluating a coloured model plays each episode from a fresh process and puts back the
     training one; pink-noise-rl's process is put back as well."""
     sb3 = peers.require_sb3()
-    task = make_task("pmc")
-    config = make_config("pmc", "sb3-sac", "cauchy", noise_color=1.0, max_env_steps=8)
+    task = make_task("mario")
+    config = make_config("mario", "sb3-sac", "cauchy", noise_color=1.0, max_env_steps=8)
     model, env = peers.make_model(sb3, config, task, 0)
     model.predict(np.zeros((1, *model.observation_space.shape), np.float32))
     colour = model.policy.actor.colour
@@ -108,7 +108,7 @@ def test_evaluation_leaves_the_training_noise_where_it_was() -> None:
     peers.evaluate_model(model, task, np.random.default_rng(0), episodes=4)
     assert colour.get_extra_state() == before
     env.close()
-    pink = make_config("pmc", "sb3-sac", "gaussian", pink_noise=True, max_env_steps=8)
+    pink = make_config("mario", "sb3-sac", "gaussian", pink_noise=True, max_env_steps=8)
     model, env = peers.make_model(sb3, pink, task, 0)
     gen = model.actor.action_dist.gen
     index, buffer = gen.idx, gen.buffer.copy()
@@ -121,8 +121,8 @@ def test_evaluation_leaves_the_training_noise_where_it_was() -> None:
 def test_coloured_evaluation_is_reproducible_and_differs_from_white() -> None:
     """The same evaluation stream gives the same coloured episodes twice."""
     sb3 = peers.require_sb3()
-    task = make_task("pmc")
-    config = make_config("pmc", "sb3-ppo", "cauchy", noise_color=2.0, max_env_steps=8)
+    task = make_task("mario")
+    config = make_config("mario", "sb3-ppo", "cauchy", noise_color=2.0, max_env_steps=8)
     model, env = peers.make_model(sb3, config, task, 0)
     runs = [peers.evaluate_model(model, task, np.random.default_rng(1), 5) for _ in range(2)]
     assert runs[0].mean_return == runs[1].mean_return
