@@ -8,6 +8,7 @@ the models are small and trained once per module, shared by the tests that read 
 from __future__ import annotations
 
 import importlib
+import math
 import sys
 from functools import partial
 from pathlib import Path
@@ -19,10 +20,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import sbx
+import scipy.stats
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
+from htspg.colored_noise import ColoredNoise, gaussian_copula
 from htspg.distributions import family_names, make_family
 from htspg.errors import HtspgError
 from htspg.jax_families import jax_family, shape_param
+from htspg.sb3 import ColoredNoiseCallback
 from htspg.sbx import (
     HeavyTailedActor,
     HeavyTailedSACPolicy,
@@ -275,3 +282,180 @@ def test_missing_sbx_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> No
         importlib.import_module("htspg.sbx")
     assert isinstance(info.value, HtspgError)
     assert info.value.name == "sbx"
+
+
+# ---------------------------------------------------------------------------------------------
+# Coloured exploration noise (noise_color): htspg.sb3's process, acting only
+# ---------------------------------------------------------------------------------------------
+
+
+def _envs(*limits: int) -> DummyVecEnv:
+    """Pendulum copies with the given time limits (one environment per limit)."""
+    return DummyVecEnv(
+        [lambda n=n: Monitor(gym.make("Pendulum-v1", max_episode_steps=n)) for n in limits]
+    )
+
+
+def _acting(env: Any, seed: int = 0, **policy_kwargs: Any) -> Any:
+    """A model that acts from its policy from the first step and never trains."""
+    kwargs = {"policy_kwargs": {**NET, **policy_kwargs}, "learning_starts": 0, "gradient_steps": 0}
+    return sbx.SAC(HeavyTailedSACPolicy, env, seed=seed, **kwargs)
+
+
+def _narrow(model: Any, log_std: float) -> None:
+    """Set the actor's location head to 0 and its log-scale head to ``log_std`` everywhere, so
+    that an action ``tanh(σ ε)`` gives its noise back as ``atanh(a) / σ``."""
+    params = jax.tree_util.tree_map(lambda x: x, model.policy.actor_state.params)
+    heads = params["params"]
+    mean, scale = f"Dense_{len(NET['net_arch'])}", f"Dense_{len(NET['net_arch']) + 1}"
+    heads[mean] = jax.tree_util.tree_map(jnp.zeros_like, heads[mean])
+    heads[scale] = {
+        "kernel": jnp.zeros_like(heads[scale]["kernel"]),
+        "bias": jnp.full_like(heads[scale]["bias"], log_std),
+    }
+    model.policy.actor_state = model.policy.actor_state.replace(params=params)
+
+
+def _noise(model: Any, obs: np.ndarray, log_std: float) -> np.ndarray:
+    """The standard noise of one stochastic action per row (after :func:`_narrow`)."""
+    actions = np.asarray(model.policy._predict(obs), np.float64)
+    return np.arctanh(actions) / math.exp(log_std)
+
+
+def test_white_noise_color_is_the_white_policy_bit_for_bit(trained: dict[str, Any]) -> None:
+    """noise_color=0 (with the callback, too) trains and acts exactly as without the option."""
+    white = trained["cauchy"]
+    zero = _sac(family="cauchy", noise_color=0.0).learn(STEPS, callback=ColoredNoiseCallback())
+    assert zero.policy.colour is None
+    assert _leaves_close(white.policy.actor_state.params, zero.policy.actor_state.params, 0.0)
+    for model in (white, zero):
+        model.policy.noise_key = jax.random.PRNGKey(9)
+    np.testing.assert_array_equal(white.policy._predict(OBS), zero.policy._predict(OBS))
+
+
+@pytest.mark.parametrize(("family", "params"), [("student-t", {"nu": 2.0}), ("gaussian", {})])
+def test_acting_draws_each_envs_coloured_sequence_through_the_copula(
+    family: str, params: dict[str, float]
+) -> None:
+    """Each row's ε is its own sequence of the process seeded (algorithm seed, 0), mapped to
+    the family's marginal; deterministic actions draw nothing."""
+    model = _acting(
+        _envs(200), seed=5, family=family, family_kwargs=params, noise_color=2.0, noise_seq_len=64
+    )
+    _narrow(model, -3.0)
+    obs = np.zeros((3, 3), np.float32)
+    reference = ColoredNoise(2.0, 3, 1, 64, np.random.SeedSequence(5, spawn_key=(0,)))
+    marginal = make_family(family, **params).scipy()
+    for _ in range(20):
+        expected = gaussian_copula(reference.sample(), marginal)
+        inside = np.abs(expected) < 100  # tanh(0.05 ε) is still invertible in float32
+        np.testing.assert_allclose(
+            _noise(model, obs, -3.0)[inside], expected[inside], rtol=2e-3, atol=2e-3
+        )
+    index = list(model.policy.colour.process.state()["index"])
+    model.predict(obs, deterministic=True)
+    assert list(model.policy.colour.process.state()["index"]) == index == [20, 20, 20]
+
+
+def test_each_actions_marginal_is_the_familys_and_its_spectrum_falls_as_f_to_minus_beta() -> None:
+    """2000 environments' first coloured ε (Cauchy, β = 1) pass a KS test against the standard
+    Cauchy; 64 Gaussian environments acting 512 steps at β = 1 have a mean periodogram whose
+    log-log slope is -1 within 0.1."""
+    cauchy = _acting(_envs(200), family="cauchy", noise_color=1.0)
+    _narrow(cauchy, -3.0)
+    eps = _noise(cauchy, np.zeros((2000, 3), np.float32), -3.0)[:, 0]
+    assert scipy.stats.kstest(eps, "cauchy").pvalue > 0.01
+    gaussian = _acting(_envs(512), family="gaussian", noise_color=1.0, noise_seq_len=512)
+    _narrow(gaussian, -3.0)
+    obs = np.zeros((64, 3), np.float32)
+    series = np.stack([_noise(gaussian, obs, -3.0)[:, 0] for _ in range(512)], axis=1)
+    power = np.mean(np.abs(np.fft.rfft(series, axis=1)) ** 2, axis=0)
+    freqs = np.fft.rfftfreq(512)
+    slope = np.polyfit(np.log(freqs[1:-1]), np.log(power[1:-1]), 1)[0]
+    assert slope == pytest.approx(-1.0, abs=0.1)
+
+
+def test_training_samples_stay_white_and_leave_the_process_alone() -> None:
+    """The actor loss's reparameterized samples (dist.sample with a key) are i.i.d. from the
+    marginal, and the process does not move."""
+    model = _acting(_envs(200), family="cauchy", noise_color=1.0)
+    _narrow(model, -3.0)
+    model.predict(np.zeros((1, 3), np.float32))
+    state = model.policy.colour.process.state()
+    actor_state = model.policy.actor_state
+    dist = actor_state.apply_fn(actor_state.params, jnp.zeros((2000, 3)))
+    eps = np.arctanh(np.asarray(dist.sample(jax.random.PRNGKey(1)), np.float64)) / math.exp(-3)
+    assert scipy.stats.kstest(eps[:, 0], "cauchy").pvalue > 0.01
+    assert model.policy.colour.process.state() == state
+
+
+def test_callback_restarts_each_environment_at_its_own_episode_starts() -> None:
+    """With time limits 7 and 11, after 64 steps of each environment its sequence is
+    64 mod 7 = 1 and 64 mod 11 = 9 steps old; without the callback it never restarts."""
+    with_callback = _acting(_envs(7, 11), family="laplace", noise_color=1.0)
+    with_callback.learn(128, callback=ColoredNoiseCallback())
+    assert with_callback.policy.colour.process.state()["index"] == [1, 9]
+    without = _acting(_envs(7, 11), family="laplace", noise_color=1.0, noise_seq_len=200)
+    without.learn(128)
+    assert without.policy.colour.process.state()["index"] == [64, 64]
+
+
+def test_save_load_continues_the_same_sequences(tmp_path: Path) -> None:
+    """A saved coloured model, loaded, draws exactly the continuation the original draws."""
+    model = _acting(_envs(7, 11), family="student-t", noise_color=1.0, noise_seq_len=16)
+    model.learn(64, callback=ColoredNoiseCallback())
+    model.save(tmp_path / "model.zip")
+    loaded = sbx.SAC.load(tmp_path / "model.zip")
+    obs = np.zeros((2, 3), np.float32)
+    for _ in range(20):  # past the end of the 16-step blocks
+        np.testing.assert_array_equal(model.policy._predict(obs), loaded.policy._predict(obs))
+    assert loaded.policy.colour.process.state() == model.policy.colour.process.state()
+    assert loaded.policy.colour.seed == model.policy.colour.seed == 0
+
+
+def test_predict_episode_start_restarts_the_flagged_environments() -> None:
+    """predict(obs, episode_start=mask) restarts the flagged environments' sequences only; SB3's
+    evaluate_policy runs with it."""
+    model = _acting(_envs(20, 20), family="cauchy", noise_color=1.0)
+    obs = np.zeros((2, 3), np.float32)
+    for _ in range(5):
+        model.predict(obs)
+    model.predict(obs, episode_start=np.array([False, True]))
+    assert model.policy.colour.process.state()["index"] == [6, 1]
+    mean, _ = evaluate_policy(model, model.env, n_eval_episodes=2)
+    assert np.isfinite(mean)
+
+
+def test_noise_seed_follows_the_algorithms_seed_or_is_given() -> None:
+    """Same seed, same sequences; another seed, others; an explicit noise_seed wins."""
+    obs = np.zeros((1, 3), np.float32)
+    draws = {}
+    for name, seed, extra in (
+        ("a", 1, {}),
+        ("b", 1, {}),
+        ("c", 2, {}),
+        ("d", 2, {"noise_seed": 1}),
+    ):
+        model = _acting(_envs(50), seed=seed, family="logistic", noise_color=1.0, **extra)
+        _narrow(model, -3.0)
+        draws[name] = np.stack([_noise(model, obs, -3.0) for _ in range(5)])
+    np.testing.assert_array_equal(draws["a"], draws["b"])
+    assert not np.allclose(draws["a"], draws["c"])
+    np.testing.assert_allclose(draws["d"], draws["a"], rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"noise_color": -1.0}, r"noise_color"),
+        ({"noise_color": 1.0, "noise_seq_len": 1}, r"noise_seq_len=1 must be an integer >= 2"),
+        ({"noise_color": 1.0, "family": "student-t", "learn_nu": True}, r"learn_nu=True draws"),
+    ],
+    ids=["negative", "short-block", "learn-nu"],
+)
+def test_bad_colour_settings_are_one_clear_error(kwargs: dict[str, Any], message: str) -> None:
+    """Each is an HtspgError naming the setting."""
+    with pytest.raises(HtspgError, match=message):
+        HeavyTailedSACPolicy(
+            gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (1,)), lambda _: 3e-4, **kwargs
+        )

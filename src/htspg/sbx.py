@@ -18,8 +18,17 @@ SB3's expression ``log(1 - a² + ε)``. The log-probability of the array a sampl
 taken at its ``u`` (as TFP's bijector cache does for SBX's Gaussian): heavy tails saturate
 ``tanh`` often, and ``atanh`` of a saturated float32 action cannot recover ``u``.
 
-With the ``gaussian`` family and the default ``squash_epsilon=0`` the policy acts as SBX's own
-``MlpPolicy``: the same networks and initialization, the same random draws, the same losses.
+``noise_color=β`` > 0 colours the noise of the actions taken in an environment as
+:class:`htspg.sb3.HeavyTailedSACPolicy` does, with the same process
+(:class:`htspg.sb3.ColoredExploration`: one Gaussian 1/f^β sequence per environment through the
+family's Gaussian copula, seeded from the algorithm's ``seed``); train with
+``callback=htspg.sb3.ColoredNoiseCallback()`` so that each episode restarts its environment's
+sequence. Training's reparameterized samples stay i.i.d. from the marginal, and ``β = 0`` is the
+white policy bit for bit.
+
+With the ``gaussian`` family, the default ``squash_epsilon=0`` and white noise the policy acts as
+SBX's own ``MlpPolicy``: the same networks and initialization, the same random draws, the same
+losses.
 CrossQ is not covered: its actor interleaves batch renormalization and takes a ``train`` flag.
 """
 
@@ -33,8 +42,11 @@ from typing import Any
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
+import torch
 from gymnasium import spaces
 
+from htspg.colored_noise import DEFAULT_SEQ_LEN, check_color
 from htspg.distributions import Family
 from htspg.errors import HtspgError
 from htspg.jax_families import JaxFamily, jax_family, shape_param
@@ -45,8 +57,13 @@ from htspg.sb3 import (
     NOISE_BOUND,
     NU_MAX,
     NU_MIN,
+    ColoredExploration,
     MissingExtraError,
+    _check_colour_and_nu,
+    _check_seq_len,
+    _exploration,
     _family_from_kwargs,
+    _noise_seed,
     _squashed_family,
 )
 
@@ -101,11 +118,13 @@ class SquashedFamilyDistribution:
         return cls(*children, *aux)
 
     def pre_tanh_sample(self, seed: jax.Array) -> jax.Array:
-        """``u = μ + σ ε``, ``ε`` clipped to ``±NOISE_BOUND`` (only a Student-t with ν < 1 gets
-        there; beyond it the log-density overflows float32)."""
-        noise = self.family.sample(seed, self.loc.shape, self.param)
-        noise = jnp.clip(noise, -NOISE_BOUND, NOISE_BOUND)
-        return self.loc + self.scale * noise
+        """``u = μ + σ ε`` with ``ε`` drawn from the family's standard form."""
+        return self.pre_tanh(self.family.sample(seed, self.loc.shape, self.param))
+
+    def pre_tanh(self, noise: jax.Array) -> jax.Array:
+        """``u = μ + σ ε`` for the standard noise ``ε``, clipped to ``±NOISE_BOUND`` (only a
+        Student-t with ν < 1 gets there; beyond it the log-density overflows float32)."""
+        return self.loc + self.scale * jnp.clip(noise, -NOISE_BOUND, NOISE_BOUND)
 
     def sample(self, seed: jax.Array) -> jax.Array:
         """A reparameterized ``tanh(μ + σ ε)``."""
@@ -205,8 +224,19 @@ def learned_nu(model: Any) -> jax.Array | None:
     return HeavyTailedActor.nu_from_log(model.policy.actor_state.params["params"]["log_nu"])
 
 
+@jax.jit
+def _coloured_action(actor_state: Any, observations: jax.Array, noise: jax.Array) -> jax.Array:
+    """``tanh(μ + σ ε)`` at ``observations`` for the given standard noise ``ε``."""
+    dist = actor_state.apply_fn(actor_state.params, observations)
+    return jnp.tanh(dist.pre_tanh(noise))
+
+
 class _HeavyTailedPolicyMixin:
-    """What the SAC and TQC policies share: the family settings and the actor class."""
+    """What the SAC and TQC policies share: the family and colour settings, the actor class,
+    and acting with coloured noise."""
+
+    colour: ColoredExploration | None
+    actor_state: Any
 
     def _family_settings(
         self,
@@ -216,6 +246,7 @@ class _HeavyTailedPolicyMixin:
         family_kwargs: dict[str, float] | None,
         learn_nu: bool,
         squash_epsilon: float,
+        colour: tuple[float, int, int | None],
         kwargs: dict[str, Any],
     ) -> None:
         if not isinstance(action_space, spaces.Box):
@@ -230,6 +261,14 @@ class _HeavyTailedPolicyMixin:
         jax_family(self.family)
         self.learn_nu = bool(learn_nu)
         self.squash_epsilon = float(squash_epsilon)
+        noise_color, noise_seq_len, noise_seed = colour
+        color = check_color(noise_color, f"{owner}: noise_color")
+        _check_colour_and_nu(color, learn_nu, owner)
+        self.colour_settings = {
+            "noise_color": color,
+            "noise_seq_len": _check_seq_len(noise_seq_len, owner),
+            "noise_seed": _noise_seed(color, noise_seed),
+        }
         kwargs["actor_class"] = partial(
             HeavyTailedActor,
             family=self.family,
@@ -237,9 +276,49 @@ class _HeavyTailedPolicyMixin:
             squash_epsilon=self.squash_epsilon,
         )
 
+    def _make_colour(self, owner: str, action_space: spaces.Box) -> None:
+        # after the torch Module's __init__ (SB3's BasePolicy is one), which must hold it
+        settings = self.colour_settings
+        self.colour = _exploration(
+            settings["noise_color"],
+            self.family,
+            int(np.prod(action_space.shape)),
+            settings["noise_seq_len"],
+            settings["noise_seed"],
+            owner,
+        )
+
     def family_settings(self) -> dict[str, Any]:
-        """The keywords that rebuild the policy's family (written to run folders)."""
-        return _squashed_family(self.family, self.learn_nu, self.squash_epsilon)
+        """The keywords that rebuild the policy's family and colour (written to run folders)."""
+        return _squashed_family(
+            self.family, self.learn_nu, self.squash_epsilon, self.colour_settings
+        )
+
+    def _predict(self, observation: np.ndarray, deterministic: bool = False) -> jax.Array:
+        """SBX's acting step; with coloured noise, ``ε`` is each environment's next value."""
+        if deterministic or self.colour is None:
+            return super()._predict(observation, deterministic)  # type: ignore[misc]
+        rows = torch.empty(observation.shape[0], self.colour.action_dim, dtype=torch.float32)
+        noise = self.colour.noise(rows).numpy()
+        return _coloured_action(self.actor_state, observation, noise)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[Any, Any]:
+        """SBX's ``predict``; with coloured noise, the environments flagged in
+        ``episode_start`` (as SB3's ``evaluate_policy`` passes it) start new sequences."""
+        if self.colour is not None and episode_start is not None and not deterministic:
+            self.colour.restart_where(episode_start)
+        return super().predict(observation, state, episode_start, deterministic)  # type: ignore[misc]
+
+    def restart_noise(self, env_indices: Any = None) -> None:
+        """New coloured sequences for ``env_indices`` (all if ``None``); white noise: nothing."""
+        if self.colour is not None:
+            self.colour.restart(env_indices)
 
 
 class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
@@ -260,6 +339,12 @@ class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
         learn_nu: learn the Student-t ``ν`` (starting at ``family_kwargs["nu"]``, default 2).
         squash_epsilon: the ``ε`` in the squashing correction ``log(1 - a² + ε)``; ``0`` (the
             default, SBX's) for the exact correction.
+        noise_color: the exploration noise's colour β ≥ 0: 0 white (i.i.d.), 1 pink, 2 red.
+            Above 0, each environment's ``ε`` follows its own Gaussian 1/f^β sequence mapped to
+            the family's marginal (train with ``callback=ColoredNoiseCallback()``).
+        noise_seq_len: the length of one block of the coloured process (the task's episode
+            length).
+        noise_seed: the coloured process's seed (default: the algorithm's ``seed``).
         **kwargs: passed to SBX's ``SACPolicy``.
     """
 
@@ -273,8 +358,12 @@ class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
         family_kwargs: dict[str, float] | None = None,
         learn_nu: bool = False,
         squash_epsilon: float = 0.0,
+        noise_color: float = 0.0,
+        noise_seq_len: int = DEFAULT_SEQ_LEN,
+        noise_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
+        colour = (noise_color, noise_seq_len, noise_seed)
         self._family_settings(
             "HeavyTailedSACPolicy",
             action_space,
@@ -282,9 +371,11 @@ class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
             family_kwargs,
             learn_nu,
             squash_epsilon,
+            colour,
             kwargs,
         )
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+        self._make_colour("HeavyTailedSACPolicy", action_space)  # type: ignore[arg-type]
 
 
 class HeavyTailedTQCPolicy(_HeavyTailedPolicyMixin, TQCPolicy):
@@ -302,8 +393,12 @@ class HeavyTailedTQCPolicy(_HeavyTailedPolicyMixin, TQCPolicy):
         family_kwargs: dict[str, float] | None = None,
         learn_nu: bool = False,
         squash_epsilon: float = 0.0,
+        noise_color: float = 0.0,
+        noise_seq_len: int = DEFAULT_SEQ_LEN,
+        noise_seed: int | None = None,
         **kwargs: Any,
     ) -> None:
+        colour = (noise_color, noise_seq_len, noise_seed)
         self._family_settings(
             "HeavyTailedTQCPolicy",
             action_space,
@@ -311,9 +406,11 @@ class HeavyTailedTQCPolicy(_HeavyTailedPolicyMixin, TQCPolicy):
             family_kwargs,
             learn_nu,
             squash_epsilon,
+            colour,
             kwargs,
         )
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+        self._make_colour("HeavyTailedTQCPolicy", action_space)  # type: ignore[arg-type]
 
 
 __all__ = [
