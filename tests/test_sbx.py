@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
+import re
+import subprocess
 import sys
 from functools import partial
 from pathlib import Path
@@ -459,3 +462,26 @@ def test_bad_colour_settings_are_one_clear_error(kwargs: dict[str, Any], message
         HeavyTailedSACPolicy(
             gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (1,)), lambda _: 3e-4, **kwargs
         )
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "sbx.md"
+
+
+def test_docs_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -> None:
+    """docs/sbx.md's example, run as written, prints the output the docs quote."""
+    text = DOCS.read_text()
+    section = text[text.index("\n## Example") : text.index("\n## The API")]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code, "the example section has a python block"
+    quoted = re.search(r"```\n(.*?)```", section[code.end() :], re.S)
+    assert quoted, "the example section quotes the block's output"
+    result = subprocess.run(
+        [sys.executable, "-c", code.group(1)],
+        cwd=tmp_path,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines() == quoted.group(1).strip().splitlines()
