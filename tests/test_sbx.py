@@ -332,7 +332,7 @@ def test_white_noise_color_is_the_white_policy_bit_for_bit(trained: dict[str, An
     assert zero.policy.colour is None
     assert _leaves_close(white.policy.actor_state.params, zero.policy.actor_state.params, 0.0)
     for model in (white, zero):
-        model.policy.noise_key = jax.random.PRNGKey(9)
+        model.policy.key = jax.random.PRNGKey(9)  # _predict splits its noise key from it
     np.testing.assert_array_equal(white.policy._predict(OBS), zero.policy._predict(OBS))
 
 

@@ -28,8 +28,8 @@ white policy bit for bit.
 
 With the ``gaussian`` family, the default ``squash_epsilon=0`` and white noise the policy acts as
 SBX's own ``MlpPolicy``: the same networks and initialization, the same random draws, the same
-losses.
-CrossQ is not covered: its actor interleaves batch renormalization and takes a ``train`` flag.
+losses. CrossQ is not covered: its actor interleaves batch renormalization and takes a
+``train`` flag.
 """
 
 from __future__ import annotations
