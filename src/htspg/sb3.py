@@ -175,7 +175,7 @@ class ColoredExploration(nn.Module):
         self.process = None if saved is None else ColoredNoise.from_state(saved)
 
 
-def _exploration(
+def coloured_exploration(
     noise_color: float,
     family: Family,
     action_dim: int,
@@ -193,7 +193,7 @@ def _exploration(
     return ColoredExploration(beta, family, action_dim, noise_seq_len, int(noise_seed))
 
 
-def _noise_seed(noise_color: float, noise_seed: int | None) -> int | None:
+def default_noise_seed(noise_color: float, noise_seed: int | None) -> int | None:
     """``noise_seed``, or for coloured noise without one the seed of torch's default generator
     (which SB3 sets to the algorithm's ``seed`` before it builds the policy; reading it draws
     nothing, so the networks are initialized as without colour)."""
@@ -202,7 +202,8 @@ def _noise_seed(noise_color: float, noise_seed: int | None) -> int | None:
     return None if noise_seed is None else int(noise_seed)
 
 
-def _check_seq_len(noise_seq_len: int, owner: str) -> int:
+def check_seq_len(noise_seq_len: int, owner: str) -> int:
+    """``noise_seq_len`` as an int, or an HtspgError naming ``owner`` unless it is >= 2."""
     if isinstance(noise_seq_len, bool) or not (
         isinstance(noise_seq_len, int | np.integer) and noise_seq_len >= 2
     ):
@@ -374,8 +375,8 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         # Set before ActorCriticPolicy.__init__, which calls _build.
         self.family = make_family(family, **{k: float(v) for k, v in (family_kwargs or {}).items()})
         self.noise_color = check_color(noise_color, "HeavyTailedPolicy: noise_color")
-        self.noise_seq_len = _check_seq_len(noise_seq_len, "HeavyTailedPolicy")
-        self.noise_seed = _noise_seed(self.noise_color, noise_seed)
+        self.noise_seq_len = check_seq_len(noise_seq_len, "HeavyTailedPolicy")
+        self.noise_seed = default_noise_seed(self.noise_color, noise_seed)
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -385,7 +386,7 @@ class HeavyTailedPolicy(ActorCriticPolicy):
         super()._build(lr_schedule)
         action_dim = get_action_dim(self.action_space)
         self.action_dist = HeavyTailedDistribution(action_dim, self.family)
-        self.colour = _exploration(
+        self.colour = coloured_exploration(
             self.noise_color,
             self.family,
             action_dim,
@@ -455,7 +456,7 @@ def check_spaces(
     if not isinstance(action_space, spaces.Box):
         raise HtspgError(f"{owner} needs a continuous (Box) action space, got {action_space}")
     if kwargs.get("use_sde"):
-        raise HtspgError(_GSDE_MESSAGE.format(owner))
+        raise HtspgError(GSDE_MESSAGE.format(owner))
     check_observation_space(
         owner, observation_space, kwargs.get("features_extractor_class", FlattenExtractor)
     )
@@ -623,9 +624,11 @@ class SquashedHeavyTailedDistribution(HeavyTailedDistribution):
         return actions, self.log_prob(actions, self.pre_tanh)
 
 
-def _family_from_kwargs(
+def family_from_kwargs(
     family: str, family_kwargs: dict[str, float] | None, learn_nu: bool, owner: str
 ) -> Family:
+    """The family of a squashed policy's keywords, checked (``learn_nu`` needs a Student-t
+    whose ν starts inside ``[NU_MIN, NU_MAX]``); errors name ``owner``."""
     resolved = make_family(family, **{k: float(v) for k, v in (family_kwargs or {}).items()})
     if learn_nu:
         if resolved.name != "student-t":
@@ -638,7 +641,7 @@ def _family_from_kwargs(
     return resolved
 
 
-def _squashed_family(
+def squashed_family_settings(
     family: Family, learn_nu: bool, squash_epsilon: float, colour: dict[str, Any]
 ) -> dict[str, Any]:
     """The keywords that rebuild a squashed family's actor or policy (saved with a model);
@@ -652,7 +655,8 @@ def _squashed_family(
     }
 
 
-def _check_colour_and_nu(noise_color: float, learn_nu: bool, owner: str) -> None:
+def check_colour_and_nu(noise_color: float, learn_nu: bool, owner: str) -> None:
+    """Refuse a learned ν with coloured noise (the learned ν needs the white sampler)."""
     if learn_nu and check_color(noise_color, f"{owner}: noise_color") > 0:
         raise HtspgError(
             f"{owner}: learn_nu=True draws white noise (its ν is learned through the sampler); "
@@ -660,7 +664,8 @@ def _check_colour_and_nu(noise_color: float, learn_nu: bool, owner: str) -> None
         )
 
 
-_GSDE_MESSAGE = (
+#: the refusal of gSDE, formatted with the policy's name
+GSDE_MESSAGE = (
     "{} does not support gSDE (use_sde=True): gSDE's exploration noise is Gaussian by "
     "construction; leave use_sde at False"
 )
@@ -702,9 +707,9 @@ class HeavyTailedActor(Actor):
         **kwargs: Any,
     ) -> None:
         if kwargs.get("use_sde"):
-            raise HtspgError(_GSDE_MESSAGE.format("HeavyTailedActor"))
-        resolved = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedActor")
-        _check_colour_and_nu(noise_color, learn_nu, "HeavyTailedActor")
+            raise HtspgError(GSDE_MESSAGE.format("HeavyTailedActor"))
+        resolved = family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedActor")
+        check_colour_and_nu(noise_color, learn_nu, "HeavyTailedActor")
         super().__init__(*args, **kwargs)
         self.family = resolved
         self.learn_nu = bool(learn_nu)
@@ -712,8 +717,8 @@ class HeavyTailedActor(Actor):
         self.action_dist = SquashedHeavyTailedDistribution(action_dim, resolved, squash_epsilon)
         if self.learn_nu:
             self.log_nu = nn.Parameter(torch.full((action_dim,), math.log(resolved.params["nu"])))
-        seq_len = _check_seq_len(noise_seq_len, "HeavyTailedActor")
-        self.colour = _exploration(
+        seq_len = check_seq_len(noise_seq_len, "HeavyTailedActor")
+        self.colour = coloured_exploration(
             noise_color, resolved, action_dim, seq_len, noise_seed, "HeavyTailedActor"
         )
         self.colour_settings = {
@@ -755,7 +760,7 @@ class HeavyTailedActor(Actor):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
-            _squashed_family(
+            squashed_family_settings(
                 self.family, self.learn_nu, self.action_dist.epsilon, self.colour_settings
             )
         )
@@ -812,20 +817,20 @@ class HeavyTailedSACPolicy(SACPolicy):
         if not squash_epsilon >= 0:
             raise HtspgError(f"squash_epsilon={squash_epsilon} must be >= 0")
         # Set before SACPolicy.__init__, which calls _build and so make_actor.
-        self.family = _family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedSACPolicy")
+        self.family = family_from_kwargs(family, family_kwargs, learn_nu, "HeavyTailedSACPolicy")
         self.learn_nu = bool(learn_nu)
         self.squash_epsilon = float(squash_epsilon)
         color = check_color(noise_color, "HeavyTailedSACPolicy: noise_color")
-        _check_colour_and_nu(color, learn_nu, "HeavyTailedSACPolicy")
+        check_colour_and_nu(color, learn_nu, "HeavyTailedSACPolicy")
         self.colour_settings = {
             "noise_color": color,
-            "noise_seq_len": _check_seq_len(noise_seq_len, "HeavyTailedSACPolicy"),
-            "noise_seed": _noise_seed(color, noise_seed),
+            "noise_seq_len": check_seq_len(noise_seq_len, "HeavyTailedSACPolicy"),
+            "noise_seed": default_noise_seed(color, noise_seed),
         }
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
     def _settings(self) -> dict[str, Any]:
-        return _squashed_family(
+        return squashed_family_settings(
             self.family, self.learn_nu, self.squash_epsilon, self.colour_settings
         )
 

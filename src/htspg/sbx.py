@@ -51,7 +51,7 @@ from htspg.distributions import Family
 from htspg.errors import HtspgError
 from htspg.jax_families import JaxFamily, jax_family, shape_param
 from htspg.sb3 import (
-    _GSDE_MESSAGE,
+    GSDE_MESSAGE,
     LOG_STD_MAX,
     LOG_STD_MIN,
     NOISE_BOUND,
@@ -59,12 +59,12 @@ from htspg.sb3 import (
     NU_MIN,
     ColoredExploration,
     MissingExtraError,
-    _check_colour_and_nu,
-    _check_seq_len,
-    _exploration,
-    _family_from_kwargs,
-    _noise_seed,
-    _squashed_family,
+    check_colour_and_nu,
+    check_seq_len,
+    coloured_exploration,
+    default_noise_seed,
+    family_from_kwargs,
+    squashed_family_settings,
 )
 
 try:
@@ -252,22 +252,22 @@ class _HeavyTailedPolicyMixin:
         if not isinstance(action_space, spaces.Box):
             raise HtspgError(f"{owner} needs a continuous (Box) action space, got {action_space}")
         if kwargs.get("use_sde"):
-            raise HtspgError(_GSDE_MESSAGE.format(owner))
+            raise HtspgError(GSDE_MESSAGE.format(owner))
         if "actor_class" in kwargs:
             raise HtspgError(f"{owner} makes its own actor: leave actor_class out")
         if not squash_epsilon >= 0:
             raise HtspgError(f"squash_epsilon={squash_epsilon} must be >= 0")
-        self.family = _family_from_kwargs(family, family_kwargs, learn_nu, owner)
+        self.family = family_from_kwargs(family, family_kwargs, learn_nu, owner)
         jax_family(self.family)
         self.learn_nu = bool(learn_nu)
         self.squash_epsilon = float(squash_epsilon)
         noise_color, noise_seq_len, noise_seed = colour
         color = check_color(noise_color, f"{owner}: noise_color")
-        _check_colour_and_nu(color, learn_nu, owner)
+        check_colour_and_nu(color, learn_nu, owner)
         self.colour_settings = {
             "noise_color": color,
-            "noise_seq_len": _check_seq_len(noise_seq_len, owner),
-            "noise_seed": _noise_seed(color, noise_seed),
+            "noise_seq_len": check_seq_len(noise_seq_len, owner),
+            "noise_seed": default_noise_seed(color, noise_seed),
         }
         kwargs["actor_class"] = partial(
             HeavyTailedActor,
@@ -279,7 +279,7 @@ class _HeavyTailedPolicyMixin:
     def _make_colour(self, owner: str, action_space: spaces.Box) -> None:
         # after the torch Module's __init__ (SB3's BasePolicy is one), which must hold it
         settings = self.colour_settings
-        self.colour = _exploration(
+        self.colour = coloured_exploration(
             settings["noise_color"],
             self.family,
             int(np.prod(action_space.shape)),
@@ -290,7 +290,7 @@ class _HeavyTailedPolicyMixin:
 
     def family_settings(self) -> dict[str, Any]:
         """The keywords that rebuild the policy's family and colour (written to run folders)."""
-        return _squashed_family(
+        return squashed_family_settings(
             self.family, self.learn_nu, self.squash_epsilon, self.colour_settings
         )
 
