@@ -18,7 +18,8 @@ computed as ``2 (log 2 - |u| - softplus(-2|u|))``, finite for every finite ``u``
 without a mean (Cauchy, Student-t ν ≤ 1, a learned ν), whose exact squashed entropy is −∞ so
 that SAC's batch estimate of it drifts with the batch size (0 is refused there). The
 log-probability of the array a sample just returned is taken at its ``u`` (as TFP's bijector
-cache does for SBX's Gaussian): heavy tails saturate ``tanh`` often, and ``atanh`` of a saturated float32 action cannot recover ``u``.
+cache does for SBX's Gaussian): heavy tails saturate ``tanh`` often, and ``atanh`` of a
+saturated float32 action cannot recover ``u``.
 
 ``noise_color=β`` > 0 colours the noise of the actions taken in an environment as
 :class:`htspg.sb3.HeavyTailedSACPolicy` does, with the same process
