@@ -412,7 +412,8 @@ def _drop_wall(obj: Any) -> Any:
 
 
 def test_run_figure_through_a_process_pool_matches_in_process(tmp_path: Path) -> None:
-    from htspg.figures.figure import Entry, Figure, run_figure
+    from htspg.figures.figure import Entry, Figure
+    from htspg.figures.reproduce import run_figure
 
     tiny = SMALL["common"]
     figure = Figure(
@@ -427,3 +428,7 @@ def test_run_figure_through_a_process_pool_matches_in_process(tmp_path: Path) ->
     )
     assert _drop_wall(pooled) == _drop_wall(alone)
     assert (tmp_path / "pool" / "tiny.png").exists()
+    # the figure's record says which package versions made its 4 seed folders
+    from htspg.versions import package_versions
+
+    assert alone["versions"] == [{"versions": package_versions(), "seed_folders": 4}]

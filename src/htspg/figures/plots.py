@@ -12,7 +12,7 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import matplotlib
 
@@ -21,10 +21,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from htspg.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
+from htspg.figures.seed_curves import SeedCurves  # noqa: E402
 from htspg.stats import bootstrap_ci, steps_to_threshold  # noqa: E402
-
-if TYPE_CHECKING:
-    from htspg.figures.curves import SeedCurves
 
 Array = np.ndarray
 #: a learning-curve figure's height: its two rows of panels and the title, plus one
@@ -96,7 +94,8 @@ def plot_learning_curves(panels: Sequence[Panel], path: Path, statistic: str = "
     fig.set_size_inches(width, PANELS_HEIGHT_IN + LEGEND_ROW_IN * -(-len(labels) // ncol))
     label = "mean" if statistic == "mean" else "interquartile mean"
     modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
-    fig.suptitle(f"{label} over seeds, 95% bootstrap interval{modes}", fontsize=11)
+    band = "95% percentile-bootstrap interval (nominal)"
+    fig.suptitle(f"{label} over seeds, {band}{modes}", fontsize=11)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
@@ -181,7 +180,7 @@ def plot_metric_curves(
     ncol = legend_columns(labels, 5.2 * cols, most=3)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=9)
     modes = "\nsolid: stochastic, dashed: deterministic policy" if dashed else ""
-    fig.suptitle(f"{title}: mean over seeds, 95% bootstrap interval{modes}")
+    fig.suptitle(f"{title}: mean over seeds, 95% percentile-bootstrap interval (nominal){modes}")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
