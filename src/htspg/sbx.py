@@ -12,14 +12,11 @@ samples are reparameterized, so the actor loss reaches ``μ``, ``σ`` (and a lea
 
 The log-probability is the change of variables ``log π(a) = Σ_d [log p(u_d) - log(1 - tanh(u_d)²
 + ε_sq)]``. SBX's own squashed Gaussian uses the exact correction (TensorFlow Probability's
-``Tanh`` bijector), so ``squash_epsilon=0`` is the default here for a family with a mean,
-computed as ``2 (log 2 - |u| - softplus(-2|u|))``, finite for every finite ``u``;
-``squash_epsilon=1e-6`` is SB3's expression ``log(1 - a² + ε)``, the default for a family
-without a mean (Cauchy, Student-t ν ≤ 1, a learned ν), whose exact squashed entropy is −∞ so
-that SAC's batch estimate of it drifts with the batch size (0 is refused there). The
-log-probability of the array a sample just returned is taken at its ``u`` (as TFP's bijector
-cache does for SBX's Gaussian): heavy tails saturate ``tanh`` often, and ``atanh`` of a
-saturated float32 action cannot recover ``u``.
+``Tanh`` bijector), so ``squash_epsilon=0`` is the default here, computed as
+``2 (log 2 - |u| - softplus(-2|u|))``, finite for every finite ``u``; ``squash_epsilon=1e-6`` is
+SB3's expression ``log(1 - a² + ε)``. The log-probability of the array a sample just returned is
+taken at its ``u`` (as TFP's bijector cache does for SBX's Gaussian): heavy tails saturate
+``tanh`` often, and ``atanh`` of a saturated float32 action cannot recover ``u``.
 
 ``noise_color=β`` > 0 colours the noise of the actions taken in an environment as
 :class:`htspg.sb3.HeavyTailedSACPolicy` does, with the same process
@@ -64,7 +61,6 @@ from htspg.sb3 import (
     MissingExtraError,
     check_colour_and_nu,
     check_seq_len,
-    check_squash_epsilon,
     coloured_exploration,
     default_noise_seed,
     family_from_kwargs,
@@ -235,17 +231,6 @@ def _coloured_action(actor_state: Any, observations: jax.Array, noise: jax.Array
     return jnp.tanh(dist.pre_tanh(noise))
 
 
-#: the squashing correction's ``ε`` for a family without a mean: SB3's
-MEANLESS_SQUASH_EPSILON = 1e-6
-
-
-def default_squash_epsilon(family: Family, learn_nu: bool) -> float:
-    """``0`` (exact, SBX's) for a family with a mean, :data:`MEANLESS_SQUASH_EPSILON` for one
-    without, or with a learned ν that may reach 1."""
-    meanless = learn_nu or not math.isfinite(float(family.scipy().mean()))
-    return MEANLESS_SQUASH_EPSILON if meanless else 0.0
-
-
 class _HeavyTailedPolicyMixin:
     """What the SAC and TQC policies share: the family and colour settings, the actor class,
     and acting with coloured noise."""
@@ -260,7 +245,7 @@ class _HeavyTailedPolicyMixin:
         family: str,
         family_kwargs: dict[str, float] | None,
         learn_nu: bool,
-        squash_epsilon: float | None,
+        squash_epsilon: float,
         colour: tuple[float, int, int | None],
         kwargs: dict[str, Any],
     ) -> None:
@@ -270,11 +255,10 @@ class _HeavyTailedPolicyMixin:
             raise HtspgError(GSDE_MESSAGE.format(owner))
         if "actor_class" in kwargs:
             raise HtspgError(f"{owner} makes its own actor: leave actor_class out")
+        if not squash_epsilon >= 0:
+            raise HtspgError(f"squash_epsilon={squash_epsilon} must be >= 0")
         self.family = family_from_kwargs(family, family_kwargs, learn_nu, owner)
         jax_family(self.family)
-        if squash_epsilon is None:
-            squash_epsilon = default_squash_epsilon(self.family, learn_nu)
-        check_squash_epsilon(squash_epsilon, self.family, learn_nu)
         self.learn_nu = bool(learn_nu)
         self.squash_epsilon = float(squash_epsilon)
         noise_color, noise_seq_len, noise_seed = colour
@@ -353,10 +337,8 @@ class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
         family: a registered family name (:func:`htspg.distributions.family_names`).
         family_kwargs: the family's shape parameters, e.g. ``{"nu": 3.0}`` for ``student-t``.
         learn_nu: learn the Student-t ``ν`` (starting at ``family_kwargs["nu"]``, default 2).
-        squash_epsilon: the ``ε`` in the squashing correction ``log(1 - a² + ε)``; ``0`` for
-            the exact correction (SBX's). Default: exact for a family with a mean, SB3's
-            ``1e-6`` for one without (Cauchy, Student-t ν ≤ 1, a learned ν), whose exact
-            squashed entropy is −∞ (:func:`htspg.sb3.check_squash_epsilon` refuses 0 there).
+        squash_epsilon: the ``ε`` in the squashing correction ``log(1 - a² + ε)``; ``0`` (the
+            default, SBX's) for the exact correction.
         noise_color: the exploration noise's colour β ≥ 0: 0 white (i.i.d.), 1 pink, 2 red.
             Above 0, each environment's ``ε`` follows its own Gaussian 1/f^β sequence mapped to
             the family's marginal (train with ``callback=ColoredNoiseCallback()``).
@@ -375,7 +357,7 @@ class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
         family: str = "cauchy",
         family_kwargs: dict[str, float] | None = None,
         learn_nu: bool = False,
-        squash_epsilon: float | None = None,
+        squash_epsilon: float = 0.0,
         noise_color: float = 0.0,
         noise_seq_len: int = DEFAULT_SEQ_LEN,
         noise_seed: int | None = None,
@@ -410,7 +392,7 @@ class HeavyTailedTQCPolicy(_HeavyTailedPolicyMixin, TQCPolicy):
         family: str = "cauchy",
         family_kwargs: dict[str, float] | None = None,
         learn_nu: bool = False,
-        squash_epsilon: float | None = None,
+        squash_epsilon: float = 0.0,
         noise_color: float = 0.0,
         noise_seq_len: int = DEFAULT_SEQ_LEN,
         noise_seed: int | None = None,
