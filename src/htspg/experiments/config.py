@@ -102,7 +102,8 @@ class TrainConfig:
     final_eval_episodes: int = 100
     """evaluation episodes per seed for the final policy"""
     checkpoint_every: int = 0
-    """checkpoint every this many iterations (0: every 30 s of work)"""
+    """checkpoint every this many iterations (0: every 30 s of work); an SB3 peer's
+    iterations are PPO's rollouts or SAC's gradient steps, its checkpoints at rollout starts"""
     tensorboard: str = ""
     """also write the progress scalars as TensorBoard events under this folder, one run per
     seed (DIR/<env>/<algo>-<policy>[-<tag>]/seed_<k>; needs htspg[tensorboard]; empty: none)"""

@@ -34,13 +34,21 @@ The run folder is the runner's (``OUT/<env>/sb3-ppo-gaussian/seed_<k>/`` with ``
 ``progress.csv`` and ``summary.json``), plus the final SB3 model (``model.zip``), SB3's
 hyperparameters (``sb3.json``) and, for a model trained on normalized observations (rl-zoo3's
 ``normalize``), its ``VecNormalize`` statistics (``vecnormalize.pkl``). ``iteration`` counts
-policy updates: PPO's rollout-and-update rounds, SAC's gradient steps. Resuming: a seed with a
-``summary.json`` for this configuration and budget is reused; an unfinished seed restarts from
-step 0 (SB3 peers restart, they do not resume from a checkpoint).
+policy updates: PPO's rollout-and-update rounds, SAC's gradient steps.
+
+Resuming: a seed with a ``summary.json`` for this configuration and budget is reused. An
+unfinished seed keeps ``checkpoint.zip`` (:mod:`htspg.experiments.peer_checkpoint`: the model,
+the replay buffer, the environments, the random states, the counters, the progress rows and
+the evaluation streams), written at a rollout boundary every ``checkpoint_every`` iterations
+(0: every :data:`~htspg.experiments.runfolder.CHECKPOINT_SECONDS` of work) and at the first
+boundary after a SIGTERM or SIGINT, which then stops the run; the same command continues the
+seed from it to the numbers of an uninterrupted run. A finished seed deletes its checkpoint.
 """
 
 from __future__ import annotations
 
+import json
+import pickle
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,13 +57,24 @@ from typing import Any
 import numpy as np
 import torch
 
+from htspg.atomic import atomic_write_bytes
 from htspg.envs import ENV_IDS, make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
-from htspg.experiments.config import TrainConfig
+from htspg.experiments.config import TrainConfig, fingerprint_diff
 from htspg.experiments.evaluation import Evaluation
 from htspg.experiments.learners import PEERS
+from htspg.experiments.peer_checkpoint import (
+    PEER_CHECKPOINT_NAME,
+    load_peer_checkpoint,
+    model_bytes,
+    read_peer_record,
+    restore_random_state,
+    rollout_callback,
+    save_peer_checkpoint,
+)
 from htspg.experiments.runfolder import (
+    CHECKPOINT_SECONDS,
     MODE_STREAMS,
     STREAMS,
     RunResult,
@@ -162,19 +181,29 @@ def evaluate_modes(
 
 @dataclass
 class _Recorder:
-    """SB3's per-step callback: evaluates on schedule, writes progress, stops at the budget."""
+    """SB3's callback: evaluates on schedule, writes progress, stops at the budget, and
+    checkpoints at rollout boundaries (every ``checkpoint_every`` iterations, or
+    :data:`CHECKPOINT_SECONDS` of work, and on a stop request)."""
 
     model: Any
     config: TrainConfig
     task: BatchedTask
-    rngs: dict[str, np.random.Generator]  # per evaluation mode (MODES): its periodic stream
+    streams: dict[str, np.random.Generator]  # the seed's STREAMS
     folder: Path
     bar: Any
-    started: float
+    started: float  # perf_counter() at which this seed's wall_s was 0
     rows: list[dict[str, Any]] = field(default_factory=list)
     episode_returns: list[float] = field(default_factory=list)
     trajectories: int = 0
     reported: int = 0
+    restore: dict[str, Any] | None = None  # a resumed run's random states, for its 1st rollout
+    saved_iteration: int = 0
+    last_save: float = field(default_factory=time.perf_counter)
+
+    @property
+    def rngs(self) -> dict[str, np.random.Generator]:
+        """Each evaluation mode's periodic stream."""
+        return {mode: self.streams[names[0]] for mode, names in MODE_STREAMS.items()}
 
     def iteration(self) -> int:
         """Policy updates so far: PPO's rollout-and-update rounds, SAC's gradient steps."""
@@ -199,27 +228,62 @@ class _Recorder:
         self.reported = steps
         self.bar.set_postfix(eval_success=f"{ev[''].success_rate[0]:.2f}", refresh=False)
 
-    def __call__(self, local_vars: dict[str, Any], global_vars: dict[str, Any]) -> bool:
+    def on_step(self, local_vars: dict[str, Any]) -> bool:
         """Called by SB3 after every environment step; ``False`` ends training."""
         for info in local_vars["infos"]:
             if "episode" in info:  # SB3's Monitor wrapper reports each finished episode
                 self.trajectories += 1
                 self.episode_returns.append(float(info["episode"]["r"]))
-        if requested() is not None:  # SB3's runs are not checkpointed: the seed restarts
-            raise RunStopped(
-                requested() or 15, f"in {self.folder} (an SB3 peer's seed restarts from step 0)"
-            )
         steps = int(self.model.num_timesteps)
         every = self.config.eval_every_steps or self.config.max_env_steps
         if steps >= self.config.max_env_steps or steps // every > self.reported // every:
             self.record(steps)
         return steps < self.config.max_env_steps
 
+    def on_rollout_start(self) -> None:
+        """At a rollout boundary: a resumed run's random states go back; a checkpoint is
+        written when due; a requested stop raises :class:`RunStopped` once it is written."""
+        if self.restore is not None:  # this boundary is the checkpoint's own
+            restore_random_state(self.model, self.restore)
+            self.restore = None
+        elif requested() is not None or self._checkpoint_due():
+            self.save()
+        if requested() is not None:
+            raise RunStopped(
+                requested() or 15,
+                f"at step {self.model.num_timesteps} (checkpointed in {self.folder})",
+            )
+
+    def _checkpoint_due(self) -> bool:
+        every = self.config.checkpoint_every
+        if every:
+            return self.iteration() // every > self.saved_iteration // every
+        return time.perf_counter() - self.last_save >= CHECKPOINT_SECONDS
+
+    def save(self) -> None:
+        """Write the seed's checkpoint (and the progress table it holds)."""
+        record = {
+            "fingerprint": json.loads(json.dumps(self.config.fingerprint())),
+            "max_env_steps": self.config.max_env_steps,
+            "env_steps": int(self.model.num_timesteps),
+            "iteration": self.iteration(),
+            "trajectories": self.trajectories,
+            "episode_returns": self.episode_returns,
+            "reported": self.reported,
+            "wall_s": time.perf_counter() - self.started,
+            "streams": {name: rng.bit_generator.state for name, rng in self.streams.items()},
+            "rows": self.rows,
+        }
+        save_peer_checkpoint(self.folder / PEER_CHECKPOINT_NAME, self.model, record)
+        write_progress(self.folder / "progress.csv", self.rows, progress_columns(self.task, "sb3"))
+        self.saved_iteration, self.last_save = self.iteration(), time.perf_counter()
+
 
 def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResult:
     """Train every seed of an ``sb3-ppo`` / ``sb3-sac`` config into its run folder.
 
-    Seeds run one after another; a finished seed is reused, an unfinished one restarts.
+    Seeds run one after another; a finished seed is reused, an unfinished one resumes from
+    its checkpoint (``restart``: every seed starts over).
     """
     config.validate()
     if config.algo not in PEERS:
@@ -236,6 +300,8 @@ def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResu
     summaries: dict[int, dict[str, Any]] = {}
     with locked(folders.values()):
         for seed, folder in folders.items():
+            if options.restart:
+                (folder / PEER_CHECKPOINT_NAME).unlink(missing_ok=True)
             done = None if options.restart else _finished_summary(config, folder)
             if done is not None:
                 summaries[seed] = done
@@ -245,6 +311,8 @@ def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResu
         bar = progress_bar(total, desc, "steps", options.progress, options.stream)
         try:
             for seed in pending:
+                if requested() is not None:
+                    raise RunStopped(requested() or 15, f"before seed {seed} of {desc} started")
                 summaries[seed] = _train_seed(sb3, config, task, folders[seed], seed, bar)
         finally:
             bar.close()
@@ -267,25 +335,25 @@ def _finished_summary(config: TrainConfig, folder: Path) -> dict[str, Any] | Non
 
 
 def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> tuple[Any, Any]:
-    """The SB3 model of a peer config and its (vectorized) training environment.
+    """The SB3 model of a peer config and its (vectorized) training environment
+    (:func:`make_env`).
 
-    ``sb3-ppo`` steps :data:`PPO_ENVS` copies with SB3's 2048-step rollout split over them;
-    its policy is SB3's ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedPolicy`
-    of the config's family (and shape parameter) otherwise. ``sb3-sac`` steps one copy, with
-    SB3's SAC ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedSACPolicy` (the
-    family squashed by tanh, SB3's SAC networks) otherwise, its networks ``net_arch``. With
-    ``zoo``, both take rl-zoo3's tuned settings for the environment instead
-    (:mod:`htspg.experiments.zoo`). The environment is the task's Gymnasium face, or the
-    Gymnasium environment the task names as ``train_env_id`` (``mcc``: Gymnasium's own
-    ``MountainCarContinuous-v0``).
+    ``sb3-ppo``'s policy is SB3's ``MlpPolicy`` for ``gaussian`` and
+    :class:`htspg.sb3.HeavyTailedPolicy` of the config's family (and shape parameter)
+    otherwise, its rollout SB3's 2048 steps split over the copies. ``sb3-sac`` has SB3's SAC
+    ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedSACPolicy` (the family
+    squashed by tanh, SB3's SAC networks) otherwise, its networks ``net_arch``. With ``zoo``,
+    both take rl-zoo3's tuned settings for the environment instead
+    (:mod:`htspg.experiments.zoo`).
     """
-    import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env
-
-    env_id = train_env_id(task)
+    env = make_env(config, task, seed)
+    cls = model_class(sb3, config)
     learner = config.learner()
     if learner.zoo:
-        return _zoo_model(sb3, config, env_id, seed)
+        from htspg.experiments.zoo import zoo_settings
+
+        zoo = zoo_settings(config.algo, train_env_id(task))
+        return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **zoo.kwargs), env
     policy: Any = "MlpPolicy"
     kwargs: dict[str, Any] = {}
     if config.policy != "gaussian":
@@ -298,13 +366,36 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
         }
     if config.algo == "sb3-sac":
         kwargs.setdefault("policy_kwargs", {})["net_arch"] = list(learner.net_arch)
-        env = make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed)
-        return sb3.SAC(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
-    env = make_vec_env(lambda: gym.make(env_id), n_envs=PPO_ENVS, seed=seed)
-    model = sb3.PPO(
-        policy, env, n_steps=PPO_ROLLOUT // PPO_ENVS, seed=seed, device="cpu", verbose=0, **kwargs
-    )
-    return model, env
+    else:
+        kwargs["n_steps"] = PPO_ROLLOUT // PPO_ENVS
+    return cls(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
+
+
+def model_class(sb3: Any, config: TrainConfig) -> Any:
+    """The SB3 class that trains a peer config (``PPO``, ``SAC``)."""
+    return getattr(sb3, SB3_CLASSES[config.algo])
+
+
+def make_env(config: TrainConfig, task: BatchedTask, seed: int) -> Any:
+    """The vectorized training environment of a peer config: :data:`PPO_ENVS` copies for
+    ``sb3-ppo``, one for ``sb3-sac``; with ``zoo``, rl-zoo3's number of copies and, if it
+    normalizes, a ``VecNormalize`` around them. Each copy is the task's Gymnasium face, or the
+    Gymnasium environment the task names as ``train_env_id`` (``mcc``: Gymnasium's own
+    ``MountainCarContinuous-v0``)."""
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env_id = train_env_id(task)
+    if config.learner().zoo:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        from htspg.experiments.zoo import zoo_settings
+
+        zoo = zoo_settings(config.algo, env_id)
+        env = make_vec_env(lambda: gym.make(env_id), n_envs=zoo.n_envs, seed=seed)
+        return env if zoo.normalize is None else VecNormalize(env, **zoo.normalize)
+    copies = 1 if config.algo == "sb3-sac" else PPO_ENVS
+    return make_vec_env(lambda: gym.make(env_id), n_envs=copies, seed=seed)
 
 
 def train_env_id(task: BatchedTask) -> str:
@@ -313,44 +404,94 @@ def train_env_id(task: BatchedTask) -> str:
     return str(getattr(task, "train_env_id", "") or ENV_IDS[task.name])
 
 
-def _zoo_model(sb3: Any, config: TrainConfig, env_id: str, seed: int) -> tuple[Any, Any]:
-    """A peer with rl-zoo3's tuned settings for ``env_id``: its SB3 arguments, its number of
-    environment copies and, if it normalizes, a ``VecNormalize`` around them."""
-    import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
+def _seed_streams(seed: int) -> dict[str, np.random.Generator]:
+    """The seed's :data:`STREAMS`, fresh."""
+    seqs = np.random.SeedSequence(seed).spawn(len(STREAMS))
+    return {
+        name: np.random.Generator(np.random.PCG64(s)) for name, s in zip(STREAMS, seqs, strict=True)
+    }
 
-    from htspg.experiments.zoo import zoo_settings
 
-    zoo = zoo_settings(config.algo, env_id)
-    env = make_vec_env(lambda: gym.make(env_id), n_envs=zoo.n_envs, seed=seed)
-    if zoo.normalize is not None:
-        env = VecNormalize(env, **zoo.normalize)
-    cls = sb3.SAC if config.algo == "sb3-sac" else sb3.PPO
-    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **zoo.kwargs), env
+def _start(
+    sb3: Any, config: TrainConfig, task: BatchedTask, folder: Path, seed: int, bar: Any
+) -> _Recorder:
+    """A seed at step 0: its model, config files and the initial policy's evaluation row."""
+    model, _ = make_model(sb3, config, task, seed)
+    _write_config(folder, config, task, model, seed, sb3.__version__)
+    recorder = _Recorder(model, config, task, _seed_streams(seed), folder, bar, time.perf_counter())
+    recorder.record(0)
+    return recorder
+
+
+def _resume(
+    sb3: Any, config: TrainConfig, task: BatchedTask, folder: Path, seed: int, bar: Any
+) -> _Recorder:
+    """A seed at its checkpoint: the model, buffer, environments, counters, progress rows and
+    evaluation streams as they were; the random states wait for its first rollout."""
+    path = folder / PEER_CHECKPOINT_NAME
+    record = read_peer_record(path)
+    _check_resumable(config, path, record)
+    loaded = load_peer_checkpoint(path, model_class(sb3, config), make_env(config, task, seed))
+    streams = _seed_streams(seed)
+    for name, rng in streams.items():
+        rng.bit_generator.state = record["streams"][name]
+    recorder = _Recorder(
+        loaded.model,
+        config,
+        task,
+        streams,
+        folder,
+        bar,
+        time.perf_counter() - record["wall_s"],
+        rows=record["rows"],
+        episode_returns=record["episode_returns"],
+        trajectories=record["trajectories"],
+        reported=record["reported"],
+        restore=loaded.random_state,
+        saved_iteration=record["iteration"],
+    )
+    bar.update(record["reported"])
+    return recorder
+
+
+def _check_resumable(config: TrainConfig, path: Path, record: dict[str, Any]) -> None:
+    """A checkpoint resumes only the configuration and budget that wrote it."""
+    new = json.loads(json.dumps(config.fingerprint()))
+    if record["fingerprint"] != new:
+        diff = fingerprint_diff(record["fingerprint"], new)
+        raise HtspgError(
+            f"checkpoint {path} was written by a different configuration (differs in: "
+            f"{', '.join(diff)}); run with --restart to start over, or use another --out"
+        )
+    if record["max_env_steps"] != config.max_env_steps:
+        raise HtspgError(
+            f"checkpoint {path} was written for --max-env-steps {record['max_env_steps']}, not "
+            f"{config.max_env_steps} (SB3's schedules depend on the budget); resume it with "
+            "that budget, or run with --restart to start over"
+        )
 
 
 def _train_seed(
     sb3: Any, config: TrainConfig, task: BatchedTask, folder: Path, seed: int, bar: Any
 ) -> dict[str, Any]:
-    """Train one seed from scratch; write its folder; return its summary."""
-    started = time.perf_counter()
+    """Train one seed, from its checkpoint if it has one; write its folder; return its
+    summary."""
     (folder / "summary.json").unlink(missing_ok=True)
-    streams = dict(zip(STREAMS, np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True))
-    model, env = make_model(sb3, config, task, seed)
-    _write_config(folder, config, task, model, seed, sb3.__version__)
-    generators = {name: np.random.Generator(np.random.PCG64(s)) for name, s in streams.items()}
-    periodic = {mode: generators[names[0]] for mode, names in MODE_STREAMS.items()}
-    recorder = _Recorder(model, config, task, periodic, folder, bar, started)
-    recorder.record(0)
-    model.learn(total_timesteps=config.max_env_steps, callback=recorder, progress_bar=False)
-    env.close()
-    finals = {mode: generators[names[1]] for mode, names in MODE_STREAMS.items()}
+    resumes = (folder / PEER_CHECKPOINT_NAME).exists()
+    recorder = (_resume if resumes else _start)(sb3, config, task, folder, seed, bar)
+    model = recorder.model
+    hooks = rollout_callback(recorder.on_step, recorder.on_rollout_start)
+    try:
+        remaining = config.max_env_steps - int(model.num_timesteps)
+        model.learn(remaining, callback=hooks, reset_num_timesteps=not resumes)
+    finally:
+        model.get_env().close()
+    finals = {mode: recorder.streams[names[1]] for mode, names in MODE_STREAMS.items()}
     final = evaluate_modes(model, task, finals, config.final_eval_episodes)
-    model.save(folder / "model.zip")
+    atomic_write_bytes(folder / "model.zip", model_bytes(model))
     normalizer = model.get_vec_normalize_env()
     if normalizer is not None:  # the observation statistics the model was trained under
-        normalizer.save(str(folder / "vecnormalize.pkl"))
+        atomic_write_bytes(folder / "vecnormalize.pkl", pickle.dumps(normalizer))
     summary = final_summary(
         task,
         final,
@@ -360,9 +501,10 @@ def _train_seed(
         iterations=recorder.iteration(),
         env_steps=int(model.num_timesteps),
         trajectories=recorder.trajectories,
-        wall_s=time.perf_counter() - started,
+        wall_s=time.perf_counter() - recorder.started,
     )
     write_json(folder / "summary.json", summary)
+    (folder / PEER_CHECKPOINT_NAME).unlink(missing_ok=True)  # finished: nothing to resume
     return summary
 
 
@@ -424,7 +566,9 @@ __all__ = [
     "SB3_CLASSES",
     "evaluate_model",
     "evaluate_modes",
+    "make_env",
     "make_model",
+    "model_class",
     "require_sb3",
     "train_env_id",
     "train_peer",

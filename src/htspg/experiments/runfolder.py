@@ -103,6 +103,10 @@ def check_writable(out: Path) -> None:
         ) from exc
 
 
+#: how often a run is checkpointed when its config's ``checkpoint_every`` is 0 (seconds of
+#: work): it bounds the work a kill can lose without writing every iteration
+CHECKPOINT_SECONDS = 30.0
+
 LOCK_NAME = ".htspg.lock"
 #: how long the lock of a holder whose main thread has ended is waited for (``_take_flock``)
 EXITING_HOLDER_WAIT_S = 10.0
@@ -470,6 +474,7 @@ class Trainer(Protocol):
 
 
 __all__ = [
+    "CHECKPOINT_SECONDS",
     "FinishedRun",
     "MODE_STREAMS",
     "RunResult",

@@ -34,6 +34,7 @@ from htspg.experiments.config import (
 )
 from htspg.experiments.evaluation import evaluate_modes
 from htspg.experiments.runfolder import (
+    CHECKPOINT_SECONDS,
     MODE_STREAMS,
     STREAMS,
     RunResult,
@@ -61,8 +62,6 @@ from htspg.experiments.store import (
 from htspg.experiments.tensorboard import NoLog, TensorBoardLog, make_log
 from htspg.imitation import clone
 from htspg.policies import Policy
-
-CHECKPOINT_SECONDS = 30.0
 
 
 @dataclass
