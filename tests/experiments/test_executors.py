@@ -427,3 +427,54 @@ def test_run_figure_through_a_process_pool_matches_in_process(tmp_path: Path) ->
     )
     assert _drop_wall(pooled) == _drop_wall(alone)
     assert (tmp_path / "pool" / "tiny.png").exists()
+
+
+def _fill_disk_outside(monkeypatch: pytest.MonkeyPatch, room: Path) -> None:
+    """Every atomic write outside ``room`` fails as on a full disk (OSError ENOSPC)."""
+    import errno
+    import tempfile
+
+    from htspg import atomic
+
+    real_mkstemp = tempfile.mkstemp
+
+    def mkstemp(*args: Any, **kwargs: Any) -> Any:
+        if not Path(kwargs["dir"]).is_relative_to(room):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_mkstemp(*args, **kwargs)
+
+    monkeypatch.setattr(atomic.tempfile, "mkstemp", mkstemp)
+
+
+def test_a_full_disk_stops_the_sweep_with_one_line_and_the_same_command_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The disk fills up after the first of four jobs: the second fails to write, the two
+    after it are not started, and the sweep ends with one error line naming the file and the
+    way out; once there is room again the same command runs the three that are left."""
+    from htspg.cli import main
+
+    grid = {**SMALL, "seeds_per_job": 1}
+    path = tmp_path / "grid.json"
+    path.write_text(json.dumps(grid))
+    out = tmp_path / "out"
+    jobs = Grid.from_dict(grid).expand(out)
+    _fill_disk_outside(monkeypatch, jobs[0].seed_dirs()[0])
+    command = ["sweep", str(path), "--out", str(out)]
+    assert main(command) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    refused = jobs[1].seed_dirs()[0] / "config.json"
+    assert lines[-1] == (
+        f"htspg: error: stopped with 3 job(s) unfinished: cannot write {refused}: No space left "
+        "on device; free some space (or choose another --out) and run the same command again "
+        "to resume"
+    )
+    import re
+
+    # one report line a job run: the first, then the one that found the disk full
+    assert re.findall(r"\[\d/4\] (\w+)", "\n".join(lines[:-1])) == ["done", "failed"]
+    assert not any(d.exists() for job in jobs[2:] for d in job.seed_dirs())  # never started
+    monkeypatch.undo()
+    assert main(command) == 0
+    assert "[1/4] 1 job(s) already finished, skipped" in capsys.readouterr().err
+    assert all(job.finished() for job in jobs)

@@ -21,7 +21,7 @@ import time
 import traceback
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
@@ -78,9 +78,12 @@ def run_job(job: Job, progress: bool = False) -> dict[str, Any]:
     """Train one job here; return ``{"status", "result" | "error", "wall_s"}`` as plain data.
 
     A user error (:class:`HtspgError`) or a bug fails the job, not the sweep: the error text
-    (with the traceback for a bug) comes back for the report. A run stopped on a signal comes
-    back ``stopped`` (checkpointed; the same command resumes it).
+    (with the traceback for a bug) comes back for the report, with the operating system's
+    ``errno`` for a file that could not be written (a full disk stops the sweep,
+    :func:`no_room`). A run stopped on a signal comes back ``stopped`` (checkpointed; the
+    same command resumes it).
     """
+    from htspg.errors import WriteError
     from htspg.experiments.stopping import RunStopped, requested
     from htspg.experiments.training import train
 
@@ -97,7 +100,8 @@ def run_job(job: Job, progress: bool = False) -> dict[str, Any]:
             "wall_s": time.perf_counter() - started,
         }
     except HtspgError as exc:
-        return {"status": "failed", "error": str(exc), "wall_s": time.perf_counter() - started}
+        data = {"status": "failed", "error": str(exc), "wall_s": time.perf_counter() - started}
+        return {**data, "errno": exc.errno} if isinstance(exc, WriteError) else data
     except Exception:
         return {
             "status": "failed",
@@ -121,6 +125,7 @@ class JobResult:
     error: str | None = None
     wall_s: float = 0.0
     signum: int | None = None
+    errno: int | None = None  # a file that could not be written: the operating system's errno
 
     @classmethod
     def from_data(cls, job: Job, data: dict[str, Any]) -> JobResult:
@@ -132,6 +137,7 @@ class JobResult:
             data.get("error"),
             data["wall_s"],
             data.get("signum"),
+            data.get("errno"),
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -207,6 +213,7 @@ class Executor(ABC):
         if todo:
             for i, result in self._execute(todo, report, progress).items():
                 results[i] = result
+        _raise_if_full(results)
         _raise_if_stopped(results)
         missing = [jobs[i].label for i, r in enumerate(results) if r is None]
         if missing:
@@ -238,9 +245,28 @@ class InProcessExecutor(Executor):
         for i, job in todo:
             out[i] = JobResult.from_data(job, run_job(job, progress=progress))
             report(out[i])
-            if out[i].status == "stopped":
+            if out[i].status == "stopped" or no_room(out[i]):
                 break
         return out
+
+
+def no_room(result: JobResult) -> bool:
+    """Whether a job failed because its disk is full (or over quota): every job after it
+    would fail the same way, so the executors start no other and stop the running ones."""
+    from htspg.atomic import NO_ROOM
+
+    return result.status == "failed" and result.errno in NO_ROOM
+
+
+def _raise_if_full(results: Sequence[JobResult | None]) -> None:
+    """A sweep whose disk filled up ends with one line: the file the first such job could not
+    write, the cause and the way out (free space, the same command resumes)."""
+    full = next((r for r in results if r is not None and no_room(r)), None)
+    if full is None:
+        return
+    unfinished = sum(1 for r in results if r is None or r.status in ("stopped", "failed"))
+    error = (full.error or "").strip()
+    raise HtspgError(f"stopped with {unfinished} job(s) unfinished: {error}")
 
 
 def _raise_if_stopped(results: Sequence[JobResult | None]) -> None:
@@ -306,10 +332,12 @@ class ProcessExecutor(Executor):
                     futures = {pool.submit(run_job, job): i for i, job in pending.items()}
                     try:
                         with forwarding(partial(_signal_workers, pool)):
-                            self._collect(futures, pending, out, report)
+                            full = self._collect(futures, pending, out, report, pool)
                     except BaseException:
                         _terminate(pool)
                         raise
+                if full:
+                    return out  # the jobs not run stay unfinished; Executor.run says why
                 if not pending or attempt == self.max_retries or requested() is not None:
                     break
                 if progress:
@@ -334,17 +362,26 @@ class ProcessExecutor(Executor):
         pending: dict[int, Job],
         out: dict[int, JobResult],
         report: Callable[[JobResult], None],
-    ) -> None:
+        pool: ProcessPoolExecutor,
+    ) -> bool:
         """Gather the results of the pool's futures as they finish (a dead worker's job
-        stays pending, for the retry)."""
+        stays pending, for the retry). At the first job that found its disk full the queued
+        jobs are cancelled and the running ones asked to stop; returns whether that happened."""
+        full = False
         for future in as_completed(futures):
             i = futures[future]
             try:
                 data = future.result()
-            except BrokenProcessPool:
+            except (BrokenProcessPool, CancelledError):
                 continue
             out[i] = JobResult.from_data(pending.pop(i), data)
             report(out[i])
+            if no_room(out[i]) and not full:
+                full = True
+                for queued in futures:
+                    queued.cancel()
+                _signal_workers(pool)
+        return full
 
 
 def _signal_workers(pool: ProcessPoolExecutor) -> None:
@@ -446,18 +483,11 @@ class RayExecutor(Executor):
                 ): i
                 for i, job in todo
             }
-            jobs = dict(todo)
-            out: dict[int, JobResult] = {}
             waiting = list(refs)
             # a stop: Ray's cancel interrupts each running task (SIGINT in its worker, whose
             # handler checkpoints the run) and drops the queued ones
             with forwarding(lambda: [ray.cancel(ref, force=False) for ref in waiting]):
-                while waiting:
-                    ready, waiting = ray.wait(waiting, num_returns=1)
-                    for ref in ready:
-                        out[refs[ref]] = JobResult.from_data(jobs[refs[ref]], _ray_result(ray, ref))
-                        report(out[refs[ref]])
-            return out
+                return _gather_ray(ray, refs, dict(todo), waiting, report)
         except BaseException:
             for ref in waiting:
                 with suppress(Exception):  # never hide the error that got us here
@@ -466,6 +496,33 @@ class RayExecutor(Executor):
         finally:
             if started_here:
                 ray.shutdown()
+
+
+def _gather_ray(
+    ray: Any,
+    refs: dict[Any, int],
+    jobs: dict[int, Job],
+    waiting: list[Any],
+    report: Callable[[JobResult], None],
+) -> dict[int, JobResult]:
+    """The results of the Ray tasks ``refs`` as they finish (``waiting``, the refs not yet
+    finished, is kept up to date for a stop). At the first job that found its disk full the
+    others are cancelled: they are left out of the results, not run rather than failed."""
+    out: dict[int, JobResult] = {}
+    full = False
+    while waiting:
+        ready, waiting[:] = ray.wait(waiting, num_returns=1)
+        for ref in ready:
+            result = JobResult.from_data(jobs[refs[ref]], _ray_result(ray, ref))
+            if full and result.status == "failed" and not no_room(result):
+                continue  # cancelled below
+            out[refs[ref]] = result
+            report(result)
+            if no_room(result) and not full:  # the others would fail the same way
+                full = True
+                for other in waiting:
+                    ray.cancel(other, force=False)
+    return out
 
 
 def _ray_result(ray: Any, ref: Any) -> dict[str, Any]:
