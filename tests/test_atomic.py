@@ -183,3 +183,21 @@ def test_a_real_read_only_folder_names_the_way_out(tiny_disk: Path) -> None:
     assert str(info.value).startswith(f"cannot write {path}: Read-only file system; the folder")
     assert "read-only; choose another --out" in str(info.value)
     assert path.read_text() == "old"
+
+
+def test_atomic_path_renames_a_whole_file_and_removes_a_broken_one(tmp_path: Path) -> None:
+    from htspg.atomic import atomic_path
+
+    path = tmp_path / "clip.mp4"
+    with atomic_path(path) as tmp:
+        assert tmp.parent == tmp_path and tmp.suffix == ".mp4" and not path.exists()
+        tmp.write_bytes(b"first")
+    assert path.read_bytes() == b"first" and [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]
+    with pytest.raises(ValueError, match="broke"), atomic_path(path) as tmp:
+        tmp.write_bytes(b"half")
+        raise ValueError("broke")
+    assert path.read_bytes() == b"first" and [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]
+    with pytest.raises(WriteError, match=f"cannot write {path}: No space left on device"):
+        with atomic_path(path) as tmp:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    assert path.read_bytes() == b"first" and [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]

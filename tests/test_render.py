@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 from PIL import Image, ImageSequence
 
+from htspg.errors import HtspgError
 from htspg.render import GIF_COLORS, gif_bytes, gif_name, write_video
 
 
@@ -57,3 +60,44 @@ def test_write_video_writes_the_gif_atomically(tmp_path: Path) -> None:
     path = write_video(_frames(3), tmp_path / "gifs" / gif_name("LOGO (Cauchy), best (seed 0)"))
     assert path.name == "logo-cauchy-best-seed-0.gif" and path.read_bytes()[:6] == b"GIF89a"
     assert [p.name for p in path.parent.iterdir()] == [path.name]
+
+
+def _fake_mimwrite(monkeypatch: pytest.MonkeyPatch, fail: bool) -> list[Path]:
+    """imageio's writer replaced by one that writes a few bytes to the file it is given (and,
+    with ``fail``, then breaks off as a crashed encoder would); returns the paths given."""
+    import imageio.v2 as imageio
+
+    given: list[Path] = []
+
+    def mimwrite(uri: Any, frames: Any, **kwargs: Any) -> None:
+        given.append(Path(uri))
+        Path(uri).write_bytes(b"half a video" if fail else b"a whole video")
+        if fail:
+            raise RuntimeError("ffmpeg ended early")
+
+    monkeypatch.setattr(imageio, "mimwrite", mimwrite)
+    return given
+
+
+def test_write_video_writes_the_mp4_beside_it_then_renames_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "episode.mp4"
+    path.write_bytes(b"the old video")
+    given = _fake_mimwrite(monkeypatch, fail=False)
+    assert write_video(_frames(2), path) == path
+    assert given[0].parent == tmp_path and given[0].suffix == ".mp4" and given[0] != path
+    assert path.read_bytes() == b"a whole video"
+    assert [p.name for p in tmp_path.iterdir()] == ["episode.mp4"]
+
+
+def test_an_mp4_writer_that_breaks_off_leaves_the_old_video(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "episode.mp4"
+    path.write_bytes(b"the old video")
+    _fake_mimwrite(monkeypatch, fail=True)
+    with pytest.raises(HtspgError, match="ffmpeg ended early"):
+        write_video(_frames(2), path)
+    assert path.read_bytes() == b"the old video"
+    assert [p.name for p in tmp_path.iterdir()] == ["episode.mp4"]

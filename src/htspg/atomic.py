@@ -12,7 +12,8 @@ from __future__ import annotations
 import errno
 import os
 import tempfile
-from contextlib import suppress
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from htspg.errors import WriteError
@@ -84,3 +85,33 @@ def _umask() -> int:
 def atomic_write_text(path: Path, text: str) -> None:
     """:func:`atomic_write_bytes` for UTF-8 text."""
     atomic_write_bytes(path, text.encode())
+
+
+@contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary file beside ``path`` (same folder, same suffix) for a writer that takes a
+    file name — imageio's MP4 writer, which picks its format by the suffix. When the block
+    ends without error the file is flushed to disk and renamed over ``path``; otherwise it is
+    removed and ``path`` keeps its old content. A refusal of the operating system is a
+    :class:`WriteError` naming ``path``.
+    """
+    path = Path(path)
+    make_dirs(path.parent, path)
+    try:
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+        os.close(fd)
+    except OSError as exc:
+        raise write_error(path, exc) from exc
+    tmp = Path(name)
+    try:
+        yield tmp
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600: the usual mode
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise write_error(path, exc) from exc
+        raise

@@ -147,19 +147,20 @@ def gif_bytes(frames: list[Frame], fps: int = 25) -> bytes:
 
 
 def write_video(frames: list[Frame], path: Path | str, fps: int = 25) -> Path:
-    """Write frames as a GIF (Pillow) or an MP4 (imageio's ffmpeg plugin)."""
+    """Write frames as a GIF (Pillow) or an MP4 (imageio's ffmpeg plugin), atomically: a
+    reader sees the old file or the whole new one."""
+    from htspg.atomic import atomic_path, atomic_write_bytes
+
     path = Path(path)
     suffix = path.suffix.lower()
-    path.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".gif":
-        from htspg.atomic import atomic_write_bytes
-
         atomic_write_bytes(path, gif_bytes(frames, fps))
     elif suffix == ".mp4":
         try:
             import imageio.v2 as imageio
 
-            imageio.mimwrite(path, frames, fps=fps)
+            with atomic_path(path) as tmp:
+                imageio.mimwrite(tmp, frames, fps=fps)
         except (ImportError, ValueError, RuntimeError) as exc:
             raise HtspgError(
                 f"writing {path} needs imageio's ffmpeg plugin (pip install imageio-ffmpeg); "
