@@ -303,7 +303,8 @@ def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResu
             if options.restart:
                 (folder / PEER_CHECKPOINT_NAME).unlink(missing_ok=True)
             done = None if options.restart else _finished_summary(config, folder)
-            if done is not None:
+            if done is not None:  # finished: no checkpoint (one a kill left before its removal)
+                (folder / PEER_CHECKPOINT_NAME).unlink(missing_ok=True)
                 summaries[seed] = done
         pending = [s for s in config.seeds if s not in summaries]
         desc = f"{task.name} {config.algo}-{config.policy}"
