@@ -9,11 +9,16 @@ Imports are read from the source (top-level and inside functions alike; those un
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
+
+from htspg.moved import MOVED
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "htspg"
-#: the longest function body allowed, in lines (the issue's "none over ~50 lines")
+#: the three rooms above the core, lowest first: one run, many runs, the paper's figures
+ROOMS = ("htspg.runs", "htspg.engine", "htspg.figures")
+#: the longest function body allowed, in lines: a longer one is split into named steps
 MAX_FUNCTION_LINES = 60
 
 
@@ -112,7 +117,7 @@ def test_the_cycle_check_finds_a_circle() -> None:
     assert cycles(graph) == [["a", "b", "c"]]
 
 
-def test_core_does_not_import_the_experiments_layer() -> None:
+def test_core_does_not_import_the_rooms_above_it() -> None:
     """envs → distributions → policies → rollout → estimators → algorithms know nothing of
     run folders, figures, trainers or the command line."""
     core = ("htspg.envs", "htspg.distributions", "htspg.policies", "htspg.rollout")
@@ -120,7 +125,7 @@ def test_core_does_not_import_the_experiments_layer() -> None:
     graph = import_graph()
     for module, imported in graph.items():
         if module.startswith(core):
-            upward = {m for m in imported if m.startswith(("htspg.experiments", "htspg.cli"))}
+            upward = {m for m in imported if m.startswith(ROOMS + ("htspg.cli",))}
             assert not upward, (module, upward)
 
 
@@ -148,3 +153,80 @@ def test_no_function_is_long() -> None:
                 if length > MAX_FUNCTION_LINES:
                     long.append((path.relative_to(SRC).as_posix(), node.name, length))
     assert long == []
+
+
+def test_rooms_import_downward_only() -> None:
+    """figures → engine → runs → the core: a run knows no engine nor figure, the engine no
+    figure (imports inside functions count; so do those for type checkers only)."""
+    rank = {room: i for i, room in enumerate(ROOMS)}
+    upward = []
+    for path in PACKAGE.rglob("*.py"):
+        here = _module_name(path)
+        mine = next((rank[r] for r in ROOMS if here == r or here.startswith(r + ".")), None)
+        if mine is None:
+            continue
+        for name in _imported_names(ast.parse(path.read_text())):
+            theirs = next((rank[r] for r in ROOMS if name == r or name.startswith(r + ".")), -1)
+            if theirs > mine:
+                upward.append((here, name))
+    assert upward == []
+
+
+def test_nothing_in_src_imports_an_old_path() -> None:
+    """``htspg.experiments.*``, ``htspg.plots`` and ``htspg.render`` are shims for users: the
+    package itself imports the modules' new homes."""
+    old = tuple(MOVED) + ("htspg.experiments",)
+    found = [
+        (path.name, name)
+        for path in PACKAGE.rglob("*.py")
+        if path != PACKAGE / "moved.py"
+        for name in _imported_names(ast.parse(path.read_text()))
+        if name in old or name.startswith("htspg.experiments.")
+    ]
+    assert found == []
+
+
+def _imported_names(tree: ast.AST) -> list[str]:
+    names: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+    return names
+
+
+#: the longest module allowed, in lines: a longer one holds more than one idea
+MAX_MODULE_LINES = 600
+#: modules over the limit that are still to be split (each must still be over it, so that
+#: the list only shrinks): htspg.sb3 holds the PPO and the SAC policies and their noises
+TO_SPLIT = {"htspg/sb3.py"}
+
+
+def test_no_module_is_long() -> None:
+    """Every module of src/ fits in MAX_MODULE_LINES lines, but those of TO_SPLIT."""
+    long = {
+        path.relative_to(SRC).as_posix()
+        for path in PACKAGE.rglob("*.py")
+        if len(path.read_text().splitlines()) > MAX_MODULE_LINES
+    }
+    assert long == TO_SPLIT
+
+
+def test_no_comment_cites_a_tracker() -> None:
+    """The code says what a thing is, not which ticket asked for it: no ``issue 11`` or
+    ``#12`` in src/ (the tracker does not ship with the code)."""
+    cited = [
+        (path.relative_to(SRC).as_posix(), i)
+        for path in PACKAGE.rglob("*.py")
+        for i, line in enumerate(path.read_text().splitlines(), 1)
+        if re.search(r"\bissues? \d|(?<![\w&])#\d+\b", line, re.I)
+    ]
+    assert cited == []
+
+
+def test_the_learner_registry_reads_no_config() -> None:
+    """Learners declare what they need as data; the config checks it, so the registry the
+    config reads imports nothing back from it (not even for type checkers)."""
+    tree = ast.parse((PACKAGE / "runs" / "learners.py").read_text())
+    assert not [n for n in _imported_names(tree) if n.startswith("htspg.runs.config")]

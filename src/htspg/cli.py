@@ -1,4 +1,5 @@
-"""The ``htspg`` command line: parses, calls :mod:`htspg.experiments`, prints.
+"""The ``htspg`` command line: parses, calls :mod:`htspg.runs`, :mod:`htspg.engine` and
+:mod:`htspg.figures`, prints.
 
 Progress and logs go to stderr; ``--json`` prints exactly one JSON object on stdout.
 """
@@ -52,7 +53,7 @@ def _defaults_epilog() -> str:
         lines.append(
             f"  then, for {names}: the {figure} figure's step budget (max_env_steps, "
             f"eval_every_steps) and its tuned values for the (env, algo, policy), from "
-            f"src/htspg/experiments/tuned/{figure}.json; --iterations alone replaces the budget"
+            f"src/htspg/data/tuned/{figure}.json; --iterations alone replaces the budget"
         )
     lines.append(
         "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
@@ -88,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
         _add_demonstrations,
     ):
         add(sub)
+    # the help lists the commands without the old names, which still parse
+    sub.metavar = "{" + ",".join(a.dest for a in sub._choices_actions) + "}"
     return parser
 
 
@@ -95,9 +98,9 @@ def _train_params() -> tuple[list[Any], dict[str, list[Any]], dict[str, list[Any
     """What ``htspg train`` has flags for: the run-level fields, every learner's
     hyperparameters and every family's shape parameters (by learner and by family)."""
     from htspg.distributions import family_names, family_params
-    from htspg.experiments.config import TrainConfig, run_fields
-    from htspg.experiments.learners import learner_names, params_class
     from htspg.params import params_of
+    from htspg.runs.config import TrainConfig, run_fields
+    from htspg.runs.learners import learner_names, params_class
 
     run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
     algos = {a: params_of(params_class(a)) for a in learner_names()}
@@ -107,8 +110,8 @@ def _train_params() -> tuple[list[Any], dict[str, list[Any]], dict[str, list[Any
 
 def _add_train(sub: Any) -> None:
     from htspg.distributions import family_names
-    from htspg.experiments.learners import learner_names
     from htspg.flags import add_param_flags, grouped
+    from htspg.runs.learners import learner_names
 
     t = sub.add_parser(
         "train",
@@ -165,33 +168,23 @@ def _add_list(sub: Any) -> None:
 
 
 def _add_reproduce(sub: Any) -> None:
+    from htspg.figures.catalog import describe
+
     r = sub.add_parser(
         "reproduce",
         help="reproduce a figure of the paper (see `htspg list`), or all of them",
         description="Train every configuration of a figure on the reported seeds (tuned "
-        "hyperparameters from src/htspg/experiments/tuned/ applied, the same environment-step "
+        "hyperparameters from src/htspg/data/tuned/ applied, the same environment-step "
         "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
         "results.json. Finished runs are reused and interrupted ones resume.",
     )
-    r.add_argument(
-        "figure",
-        help="headline, parametrization, sparse-1d, pendulum-long, hopper, hopper-snapshots, "
-        "hopper-long, hopper-heavy-tailed, peers-heavy-tailed (needs htspg[sb3]), beyond-paper "
-        "(needs htspg[sb3] and, for its rl-zoo3 rows, htspg[zoo]) or all (parametrization and "
-        "sparse-1d)",
-    )
+    r.add_argument("figure", help=describe.figure_choices())
     r.add_argument(
         "--seeds",
-        help="a number of seeds (0..N-1) or a list like 0-9 (default 10; with --quick, "
-        "beyond-paper: 3; hopper, hopper-long and hopper-snapshots: 2)",
+        help="a number of seeds (0..N-1) or a list like 0-9 "
+        f"({describe.quick_seeds_help()})",
     )
-    r.add_argument(
-        "--quick",
-        action="store_true",
-        help="a quarter of the step budget (hopper, hopper-long, hopper-heavy-tailed and "
-        "peers-heavy-tailed: a tenth; "
-        "pendulum-long: a fortieth; beyond-paper: a twentieth; hopper-snapshots: 40 iterations)",
-    )
+    r.add_argument("--quick", action="store_true", help=describe.quick_help())
     r.add_argument(
         "--with-peers",
         action="store_true",
@@ -210,6 +203,8 @@ def _add_reproduce(sub: Any) -> None:
 
 
 def _add_tune(sub: Any) -> None:
+    from htspg.figures.catalog import describe
+
     tn = sub.add_parser(
         "tune",
         help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
@@ -217,11 +212,9 @@ def _add_tune(sub: Any) -> None:
         "number and budget for every tuned entry: six at a quarter of the figure's budget for "
         "the 1-D figures; hopper: the scale, then the step size, then + constant guidance's "
         "weight, 200 iterations each) and "
-        "store the winners in src/htspg/experiments/tuned/<figure>.json.",
+        "store the winners in src/htspg/data/tuned/<figure>.json.",
     )
-    tn.add_argument(
-        "figure", help="parametrization, sparse-1d, beyond-paper, hopper-heavy-tailed or hopper"
-    )
+    tn.add_argument("figure", help=describe.tune_choices())
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     tn.add_argument(
         "--seeds-per-job",
@@ -279,13 +272,24 @@ def _add_sweep(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
 
-def _add_demonstrations(sub: Any) -> None:
-    from htspg.demos import DEFAULT_PATH
+#: old command names kept as hidden aliases for a release: old name → the command's name
+RENAMED_COMMANDS = {"demos": "demonstrations"}
 
+
+def _add_demonstrations(sub: Any) -> None:
     d = sub.add_parser(
         "demonstrations",
         help="make or show the Sparse Hopper demonstrations (docs/design.md §5)",
     )
+    _add_demonstrations_commands(d)
+    # htspg 0.1's name: parsed the same, absent from the help (a parser given no help= is
+    # not listed)
+    _add_demonstrations_commands(sub.add_parser("demos"))
+
+
+def _add_demonstrations_commands(d: argparse.ArgumentParser) -> None:
+    from htspg.demos import DEFAULT_PATH
+
     ds = d.add_subparsers(dest="demonstrations_command", required=True)
     m = ds.add_parser(
         "make",
@@ -319,7 +323,7 @@ def _add_backend_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
-    from htspg.experiments.executors import EXECUTORS
+    from htspg.engine.executors import EXECUTORS
 
     parser.add_argument(
         "--executor",
@@ -339,10 +343,17 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``htspg`` console script."""
-    from htspg.experiments.stopping import RunStopped, handle_signals
+    from htspg.runs.stopping import RunStopped, handle_signals
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in RENAMED_COMMANDS:
+        new = RENAMED_COMMANDS[args.command]
+        print(
+            f"htspg: note: `htspg {args.command}` is deprecated; it is `htspg {new}` now",
+            file=sys.stderr,
+        )
+        args.command = new
     command = {
         "train": _train,
         "evaluate": _evaluate,
@@ -375,9 +386,9 @@ def _emit(obj: Any) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from htspg.experiments.config import make_config, parse_seeds
-    from htspg.experiments.training import train
     from htspg.flags import given
+    from htspg.runs.config import make_config, parse_seeds
+    from htspg.runs.train import train
 
     run, algos, families = _train_params()
     params = [*run, *(p for ps in (*algos.values(), *families.values()) for p in ps)]
@@ -399,7 +410,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from htspg.experiments.finished_runs import evaluate_run_dir
+    from htspg.figures.finished_runs import evaluate_run_dir
 
     results = evaluate_run_dir(Path(args.run_dir), args.episodes, args.seed)
     if args.json:
@@ -416,7 +427,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from htspg.experiments.finished_runs import plot_dir
+    from htspg.figures.finished_runs import plot_dir
 
     path = plot_dir(Path(args.dir), Path(args.out) if args.out else None, args.statistic)
     print(f"wrote {path}", file=sys.stderr)
@@ -427,7 +438,7 @@ def _list(args: argparse.Namespace) -> int:
     from htspg.algorithms import ALGORITHMS
     from htspg.distributions import family_names
     from htspg.envs import ENV_IDS
-    from htspg.experiments.catalog import figure_descriptions
+    from htspg.figures.catalog import figure_descriptions
 
     print("figures (htspg reproduce NAME [--quick], or all):")
     for name, description in figure_descriptions().items():
@@ -442,7 +453,7 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _seed_list(text: str) -> tuple[int, ...]:
-    from htspg.experiments.config import parse_seeds
+    from htspg.runs.config import parse_seeds
 
     if text.isdigit():
         if int(text) < 1:
@@ -452,24 +463,24 @@ def _seed_list(text: str) -> tuple[int, ...]:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from htspg.experiments import catalog
-    from htspg.experiments.clone_cache import CACHE_FOLDER, share_fits
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.figures import run_figure
+    from htspg.engine.executors import make_executor
+    from htspg.figures import catalog
+    from htspg.figures.options import with_backend, with_peers, zoo_available
+    from htspg.figures.reproduce import run_figure
+    from htspg.runs.bc_cache import CACHE_FOLDER, share_fits
+    from htspg.runs.defaults import load_tuned
+    from htspg.runs.learners import PEERS
 
-    names = list(catalog.FIGURE_NAMES) if args.figure == "all" else [args.figure]
+    names = catalog.reproduce_all() if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
-    figures = [catalog.with_backend(fig, args.backend) for fig in figures]
-    from htspg.experiments.learners import PEERS
-    from htspg.experiments.tuned_values import load_tuned
-
+    figures = [with_backend(fig, args.backend) for fig in figures]
     if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
-        from htspg.experiments.peers import require_sb3
+        from htspg.runs.sb3_trainer import require_sb3
 
         require_sb3()
-    figures = [_zoo_available(fig) for fig in figures]
+    figures = [zoo_available(fig) for fig in figures]
     if args.with_peers:
-        peered = [catalog.with_peers(fig) for fig in figures]
+        peered = [with_peers(fig) for fig in figures]
         for fig, new in zip(figures, peered, strict=True):
             if new is fig:
                 print(f"note: {fig.name} has no sparse 1-D task panel; no peers", file=sys.stderr)
@@ -480,8 +491,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         seeds = _seed_list(args.seeds or default)
         if len(seeds) < 10:
             print(f"note: {len(seeds)} seeds; claims need at least 10", file=sys.stderr)
-        tuned = load_tuned(catalog.tuned_source(fig.name))
-        if not tuned and fig.name not in catalog.UNTUNED_FIGURES:
+        if fig.tuned_source and not load_tuned(fig.tuned_source):
             print(f"note: {fig.name} has no tuned values; using the defaults", file=sys.stderr)
         out = Path(args.out) / fig.name
         if any(e.overrides.get("bc_warm_start") for e in fig.entries):
@@ -492,34 +502,16 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _zoo_available(fig: Any) -> Any:
-    """``fig``, or without its rl-zoo3 anchors (with a note) when rl-zoo3 is not installed."""
-    import importlib.util
-
-    from htspg.experiments import catalog
-
-    if importlib.util.find_spec("rl_zoo3") is not None:
-        return fig
-    lean = catalog.without_zoo(fig)
-    if lean.entries != fig.entries:
-        print(
-            f"note: rl-zoo3 is not installed; {fig.name}'s rl-zoo3 rows are left out "
-            "(pip install 'htspg[zoo]')",
-            file=sys.stderr,
-        )
-    return lean
-
-
 def _render(args: argparse.Namespace) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "osmesa")
-    from htspg.render import play, write_video
+    from htspg.figures.render import play, renderable_run, write_video
 
     if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
         raise HtspgError(f"--out {args.out} must end in .gif or .mp4")
     episode = play(
-        args.run_dir,
+        renderable_run(args.run_dir),
         seed=args.seed,
         every=args.every,
         size=args.size,
@@ -534,8 +526,8 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.tuning import tune
+    from htspg.engine.executors import make_executor
+    from htspg.figures.tuning import tune
 
     executor = make_executor(args.executor, args.workers, args.address)
     command = "htspg tune " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""
@@ -556,7 +548,9 @@ def _demonstrations(args: argparse.Namespace) -> int:
     from htspg.demos import Demonstrations, describe, make_demonstrations
 
     if args.demonstrations_command == "make":
-        command = " ".join(["htspg", *sys.argv[1:]]) if sys.argv[1:2] == [args.command] else ""
+        # the command as typed, under the command's current name
+        typed = sys.argv[1:2] in ([args.command], *([old] for old in RENAMED_COMMANDS))
+        command = " ".join(["htspg", args.command, *sys.argv[2:]]) if typed else ""
         names = ("seed", "max_steps", "target_return", "window", "episodes")
         values = {name: getattr(args, name) for name in names}
         demos = make_demonstrations(args.out, command=command, **values)
@@ -574,9 +568,9 @@ def _demonstrations(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from htspg.experiments.executors import make_executor
-    from htspg.experiments.grid import Grid
-    from htspg.experiments.sweep import run_sweep
+    from htspg.engine.executors import make_executor
+    from htspg.engine.grid import Grid
+    from htspg.engine.sweep import run_sweep
 
     grid = Grid.from_json(args.grid)
     if args.seeds_per_job is not None:
