@@ -46,6 +46,7 @@ from htspg.runs.files import (
     write_progress,
 )
 from htspg.runs.folder import (
+    CHECKPOINT_SECONDS,
     MODE_STREAMS,
     STREAMS,
     RunResult,
@@ -61,8 +62,6 @@ from htspg.runs.folder import (
     write_config,
 )
 from htspg.runs.tensorboard import NoLog, TensorBoardLog, make_log
-
-CHECKPOINT_SECONDS = 30.0
 
 
 @dataclass
