@@ -420,7 +420,7 @@ def _resume(
     record = read_peer_record(path)
     _check_resumable(config, path, record)
     loaded = load_peer_checkpoint(path, model_class(sb3, config), make_env(config, task, seed))
-    if config.learner().pink_noise:  # SB3 does not save it: a fresh process, not bit-exact
+    if getattr(config.learner(), "pink_noise", False):  # SB3 does not save it: fresh, inexact
         loaded.model.actor.action_dist = pink_noise_dist(train_env_id(task), loaded.model, seed)
     streams = _seed_streams(seed)
     for name, rng in streams.items():
