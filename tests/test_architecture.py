@@ -198,19 +198,16 @@ def _imported_names(tree: ast.AST) -> list[str]:
 
 #: the longest module allowed, in lines: a longer one holds more than one idea
 MAX_MODULE_LINES = 600
-#: modules over the limit that are still to be split (each must still be over it, so that
-#: the list only shrinks): htspg.sb3 holds the PPO and the SAC policies and their noises
-TO_SPLIT = {"htspg/sb3.py"}
 
 
 def test_no_module_is_long() -> None:
-    """Every module of src/ fits in MAX_MODULE_LINES lines, but those of TO_SPLIT."""
+    """Every module of src/ fits in MAX_MODULE_LINES lines."""
     long = {
         path.relative_to(SRC).as_posix()
         for path in PACKAGE.rglob("*.py")
         if len(path.read_text().splitlines()) > MAX_MODULE_LINES
     }
-    assert long == TO_SPLIT
+    assert long == set()
 
 
 def test_no_comment_cites_a_tracker() -> None:

@@ -12,6 +12,7 @@ import importlib
 import json
 import math
 import os
+import pickle
 import re
 import subprocess
 import sys
@@ -116,6 +117,18 @@ def test_missing_stable_baselines3_says_what_to_install(monkeypatch: pytest.Monk
         importlib.import_module("htspg.sb3")
     assert isinstance(info.value, HtspgError)
     assert info.value.name == "stable_baselines3"
+
+
+@pytest.mark.parametrize(
+    "cls", [HeavyTailedPolicy, HeavyTailedSACPolicy, HeavyTailedActor], ids=lambda c: c.__name__
+)
+def test_classes_keep_the_module_path_saved_models_name(cls: type) -> None:
+    """SB3 pickles a policy class by its module path, and models saved before htspg.sb3 was a
+    package name ``htspg.sb3.<class>``: the classes still answer to that path."""
+    assert cls.__module__ == "htspg.sb3"
+    payload = pickle.dumps(cls)
+    assert b"htspg.sb3.sac" not in payload and b"htspg.sb3.actor_critic" not in payload
+    assert pickle.loads(payload) is cls
 
 
 @pytest.mark.parametrize(("name", "params"), CASES, ids=CASE_IDS)

@@ -58,6 +58,7 @@ from htspg.sb3 import (
     NU_MAX,
     NU_MIN,
     ColoredExploration,
+    ColouredPredict,
     MissingExtraError,
     check_colour_and_nu,
     check_seq_len,
@@ -231,12 +232,45 @@ def _coloured_action(actor_state: Any, observations: jax.Array, noise: jax.Array
     return jnp.tanh(dist.pre_tanh(noise))
 
 
-class _HeavyTailedPolicyMixin:
+class _HeavyTailedPolicyMixin(ColouredPredict):
     """What the SAC and TQC policies share: the family and colour settings, the actor class,
     and acting with coloured noise."""
 
     colour: ColoredExploration | None
     actor_state: Any
+    #: the policy's name in error messages
+    _owner: str
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Callable[[float], float],
+        *,
+        family: str = "cauchy",
+        family_kwargs: dict[str, float] | None = None,
+        learn_nu: bool = False,
+        squash_epsilon: float = 0.0,
+        noise_color: float = 0.0,
+        noise_seq_len: int = DEFAULT_SEQ_LEN,
+        noise_seed: int | None = None,
+        **kwargs: Any,
+    ) -> None:
+        """Check and keep the family and colour keywords (the class docstring), then build
+        the framework's policy with the others."""
+        colour = (noise_color, noise_seq_len, noise_seed)
+        self._family_settings(
+            self._owner,
+            action_space,
+            family,
+            family_kwargs,
+            learn_nu,
+            squash_epsilon,
+            colour,
+            kwargs,
+        )
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+        self._make_colour(self._owner, action_space)  # type: ignore[arg-type]
 
     def _family_settings(
         self,
@@ -302,24 +336,6 @@ class _HeavyTailedPolicyMixin:
         noise = self.colour.noise(rows).numpy()
         return _coloured_action(self.actor_state, observation, noise)
 
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = False,
-    ) -> tuple[Any, Any]:
-        """SBX's ``predict``; with coloured noise, the environments flagged in
-        ``episode_start`` (as SB3's ``evaluate_policy`` passes it) start new sequences."""
-        if self.colour is not None and episode_start is not None and not deterministic:
-            self.colour.restart_where(episode_start)
-        return super().predict(observation, state, episode_start, deterministic)  # type: ignore[misc]
-
-    def restart_noise(self, env_indices: Any = None) -> None:
-        """New coloured sequences for ``env_indices`` (all if ``None``); white noise: nothing."""
-        if self.colour is not None:
-            self.colour.restart(env_indices)
-
 
 class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
     """SBX's SAC policy (actor and vectorized twin critics) with a tanh-squashed htspg family as
@@ -348,34 +364,7 @@ class HeavyTailedSACPolicy(_HeavyTailedPolicyMixin, SACPolicy):
         **kwargs: passed to SBX's ``SACPolicy``.
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        lr_schedule: Callable[[float], float],
-        *,
-        family: str = "cauchy",
-        family_kwargs: dict[str, float] | None = None,
-        learn_nu: bool = False,
-        squash_epsilon: float = 0.0,
-        noise_color: float = 0.0,
-        noise_seq_len: int = DEFAULT_SEQ_LEN,
-        noise_seed: int | None = None,
-        **kwargs: Any,
-    ) -> None:
-        colour = (noise_color, noise_seq_len, noise_seed)
-        self._family_settings(
-            "HeavyTailedSACPolicy",
-            action_space,
-            family,
-            family_kwargs,
-            learn_nu,
-            squash_epsilon,
-            colour,
-            kwargs,
-        )
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
-        self._make_colour("HeavyTailedSACPolicy", action_space)  # type: ignore[arg-type]
+    _owner = "HeavyTailedSACPolicy"
 
 
 class HeavyTailedTQCPolicy(_HeavyTailedPolicyMixin, TQCPolicy):
@@ -383,34 +372,7 @@ class HeavyTailedTQCPolicy(_HeavyTailedPolicyMixin, TQCPolicy):
     ``sbx.TQC(HeavyTailedTQCPolicy, env, policy_kwargs={"family": "cauchy"})``. The arguments
     are :class:`HeavyTailedSACPolicy`'s; every other keyword is SBX's ``TQCPolicy``'s."""
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        lr_schedule: Callable[[float], float],
-        *,
-        family: str = "cauchy",
-        family_kwargs: dict[str, float] | None = None,
-        learn_nu: bool = False,
-        squash_epsilon: float = 0.0,
-        noise_color: float = 0.0,
-        noise_seq_len: int = DEFAULT_SEQ_LEN,
-        noise_seed: int | None = None,
-        **kwargs: Any,
-    ) -> None:
-        colour = (noise_color, noise_seq_len, noise_seed)
-        self._family_settings(
-            "HeavyTailedTQCPolicy",
-            action_space,
-            family,
-            family_kwargs,
-            learn_nu,
-            squash_epsilon,
-            colour,
-            kwargs,
-        )
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
-        self._make_colour("HeavyTailedTQCPolicy", action_space)  # type: ignore[arg-type]
+    _owner = "HeavyTailedTQCPolicy"
 
 
 __all__ = [

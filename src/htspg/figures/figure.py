@@ -16,7 +16,7 @@ from typing import Any, Literal, NamedTuple, Protocol
 from htspg.envs import TASKS
 from htspg.errors import HtspgError
 from htspg.runs.config import defaults_for
-from htspg.runs.defaults import budget_values
+from htspg.runs.defaults import ITERATION_CAP, budget_values
 from htspg.runs.learners import PEERS
 
 #: the seeds a figure reports, and the seeds its tuning runs on (never reported)
@@ -46,6 +46,16 @@ ALGO_LABELS = {"htspg": "HT-SPG", "rpg": "RPG", "momentum": "Momentum", "storm-p
 def share_words(share: float) -> str:
     """A share of a budget in words: ``a quarter``; an unnamed one as a number."""
     return SHARE_WORDS.get(share, f"{share:g}")
+
+
+def step_budget(steps: int, evaluations: int) -> dict[str, int]:
+    """The budget of an entry that ends after ``steps`` environment steps (the iterations
+    uncapped), evaluated ``evaluations`` times along the way."""
+    return {
+        "max_env_steps": steps,
+        "iterations": ITERATION_CAP,
+        "eval_every_steps": steps // evaluations,
+    }
 
 
 @dataclass(frozen=True)

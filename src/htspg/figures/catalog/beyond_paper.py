@@ -12,8 +12,7 @@ from typing import Any
 
 from htspg.envs import TASKS
 from htspg.figures.catalog.labels import PPO_FAMILIES
-from htspg.figures.figure import Entry, Figure, Size, share_words
-from htspg.runs.defaults import ITERATION_CAP
+from htspg.figures.figure import Entry, Figure, Size, share_words, step_budget
 
 #: ``beyond-paper``'s step budgets per seed: per task, one for PPO and the paper's methods
 #: (one panel), one for SAC (SB3's SAC steps 10-20x slower than its PPO here: 90-170 steps/s
@@ -77,11 +76,7 @@ class BeyondBudget:
             steps = min(steps, ZOO_BUDGETS[entry.algo])
         steps = int(steps * factor)
         evaluations = BEYOND_QUICK_EVALUATIONS if quick else BEYOND_EVALUATIONS
-        return {
-            "max_env_steps": steps,
-            "iterations": ITERATION_CAP,
-            "eval_every_steps": steps // evaluations,
-        }
+        return step_budget(steps, evaluations)
 
     def words(self, env: str, size: Size) -> str:
         """``a twentieth of the step budget`` for ``--quick``; the tuning's full budget."""

@@ -27,8 +27,7 @@ from typing import Any
 from htspg.envs import TASKS
 from htspg.figures.catalog.labels import FAMILY_LABELS
 from htspg.figures.exploration_map import map_outputs
-from htspg.figures.figure import Entry, Figure, Size, entry_key, share_words
-from htspg.runs.defaults import ITERATION_CAP
+from htspg.figures.figure import Entry, Figure, Size, entry_key, share_words, step_budget
 
 #: the grid: the families of the noise's marginal and the colours β of its sequence
 MAP_FAMILIES = ("gaussian", "student-t", "cauchy")
@@ -79,11 +78,7 @@ class MapBudget:
         steps = MAP_BUDGETS[entry.env][learner_kind(entry.algo)]
         steps = int(steps * (MAP_QUICK_FACTOR if quick else 1.0))
         evaluations = MAP_QUICK_EVALUATIONS if quick else MAP_EVALUATIONS
-        return {
-            "max_env_steps": steps,
-            "iterations": ITERATION_CAP,
-            "eval_every_steps": steps // evaluations,
-        }
+        return step_budget(steps, evaluations)
 
     def words(self, env: str, size: Size) -> str:
         """``a tenth of the step budget`` for ``--quick``."""
