@@ -13,7 +13,6 @@ import json
 import math
 import os
 import pickle
-import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -26,6 +25,7 @@ import pytest
 import scipy.special
 import scipy.stats
 import torch
+from docs_examples import run_example, section_example
 from stable_baselines3 import A2C, PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import (
@@ -1079,29 +1079,13 @@ def test_sb3_sac_peer_takes_every_family(tmp_path: Path) -> None:
 
 def _docs_sac_example() -> tuple[str, list[str]]:
     """The python block of docs/sb3.md's SAC section and the output block after it."""
-    text = DOCS.read_text()
-    start = text.index("\n## SAC") + 1
-    section = text[start : text.index("\n## ", start + 1)]
-    code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code, "the SAC section has a python example"
-    output = re.search(r"```\n(.*?)```", section[code.end() :], re.S)
-    assert output, "the SAC section quotes the example's output"
-    return code.group(1), output.group(1).strip().splitlines()
+    return section_example(DOCS, "## SAC")
 
 
 def test_docs_sac_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -> None:
     """docs/sb3.md's SAC example, run as written, prints the output the docs quote."""
     code, quoted = _docs_sac_example()
-    result = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=tmp_path,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip().splitlines() == quoted
+    assert run_example(code, tmp_path) == quoted
 
 
 @pytest.mark.slow

@@ -3,10 +3,6 @@
 
 from __future__ import annotations
 
-import os
-import re
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +11,7 @@ import numpy as np
 import pytest
 import scipy.stats
 import torch
+from docs_examples import run_example, section_example
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
@@ -240,20 +237,5 @@ def test_docs_colour_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -
     """docs/sb3.md's coloured-noise example, run as written, prints the output the docs
     quote: each environment's sequence is as old as its episode, and a loaded model
     continues the same noise."""
-    text = DOCS.read_text()
-    start = text.index("\n## Coloured exploration noise") + 1
-    section = text[start : text.index("\n## ", start + 1)]
-    code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code, "the section has a python example"
-    output = re.search(r"```\n(.*?)```", section[code.end() :], re.S)
-    assert output, "the section quotes the example's output"
-    result = subprocess.run(
-        [sys.executable, "-c", code.group(1)],
-        cwd=tmp_path,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip().splitlines() == output.group(1).strip().splitlines()
+    code, quoted = section_example(DOCS, "## Coloured exploration noise")
+    assert run_example(code, tmp_path) == quoted

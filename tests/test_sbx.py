@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import os
-import re
-import subprocess
 import sys
 from functools import partial
 from pathlib import Path
@@ -24,6 +21,7 @@ import numpy as np
 import pytest
 import sbx
 import scipy.stats
+from docs_examples import run_example, section_example
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -469,19 +467,5 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "sbx.md"
 
 def test_docs_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -> None:
     """docs/sbx.md's example, run as written, prints the output the docs quote."""
-    text = DOCS.read_text()
-    section = text[text.index("\n## Example") : text.index("\n## The API")]
-    code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code, "the example section has a python block"
-    quoted = re.search(r"```\n(.*?)```", section[code.end() :], re.S)
-    assert quoted, "the example section quotes the block's output"
-    result = subprocess.run(
-        [sys.executable, "-c", code.group(1)],
-        cwd=tmp_path,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip().splitlines() == quoted.group(1).strip().splitlines()
+    code, quoted = section_example(DOCS, "## Example")
+    assert run_example(code, tmp_path) == quoted
