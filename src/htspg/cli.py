@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections.abc import Sequence
 from contextlib import nullcontext
@@ -16,8 +15,9 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from htspg.errors import HtspgError
+from htspg.threads import default_to_one_thread
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+default_to_one_thread()
 
 
 def _positive_int(text: str) -> int:
@@ -181,8 +181,7 @@ def _add_reproduce(sub: Any) -> None:
     r.add_argument("figure", help=describe.figure_choices())
     r.add_argument(
         "--seeds",
-        help="a number of seeds (0..N-1) or a list like 0-9 "
-        f"({describe.quick_seeds_help()})",
+        help=f"a number of seeds (0..N-1) or a list like 0-9 ({describe.quick_seeds_help()})",
     )
     r.add_argument("--quick", action="store_true", help=describe.quick_help())
     r.add_argument(
@@ -454,7 +453,10 @@ def _list(args: argparse.Namespace) -> int:
     for name, env_id in ENV_IDS.items():
         print(f"  {name:<22} {env_id}")
     print("algorithms:  " + ", ".join(ALGORITHMS))
-    print("peers:       sb3-ppo, sb3-sac (every family); need htspg[sb3]")
+    from htspg.runs.learners import peers_by_extra
+
+    listed = "; ".join(f"{', '.join(n)} (htspg[{x}])" for x, n in peers_by_extra().items())
+    print(f"peers:       {listed}; every family")
     print("policies:    " + ", ".join(family_names()))
     return 0
 
@@ -476,7 +478,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     from htspg.figures.reproduce import run_figure
     from htspg.runs.bc_cache import CACHE_FOLDER, share_fits
     from htspg.runs.defaults import load_tuned
-    from htspg.runs.learners import PEERS
+    from htspg.runs.sb3_trainer import require_libraries
 
     names = catalog.reproduce_all() if args.figure == "all" else [args.figure]
     figures = [catalog.figure(name, quick=args.quick) for name in names]
@@ -486,10 +488,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
         tasks = [canonical_env_name(env) for env in args.env]
         figures = [fig.only_tasks(tasks) for fig in figures]
-    if args.with_peers or any(e.algo in PEERS for fig in figures for e in fig.entries):
-        from htspg.runs.sb3_trainer import require_sb3
-
-        require_sb3()
+    algos = {e.algo for fig in figures for e in fig.entries}
+    require_libraries(algos | ({"sb3-sac"} if args.with_peers else set()))
     figures = [zoo_available(fig) for fig in figures]
     if args.with_peers:
         peered = [with_peers(fig) for fig in figures]

@@ -1,5 +1,5 @@
-"""An SB3 peer's seed stopped by SIGTERM checkpoints, and the same command continues it from
-that checkpoint to the numbers of an uninterrupted run."""
+"""A peer's seed (SB3's PPO and SAC, SBX's SAC) stopped by SIGTERM checkpoints, and the same
+command continues it from that checkpoint to the numbers of an uninterrupted run."""
 
 from __future__ import annotations
 
@@ -19,13 +19,22 @@ from run_numbers import numbers_of_run
 from htspg.cli import main
 from htspg.runs import sb3_trainer as peers
 from htspg.runs.peer_checkpoint import PEER_CHECKPOINT_NAME, read_peer_record
+from htspg.runs.peer_evaluation import uses_jax
 
 #: per peer: its budget, and the evaluation rows to wait for before the SIGTERM (PPO's rollout
 #: is 2048 steps, so its stop comes at step 2048 or 4096; SAC stops at the next step)
 RUNS = {
     "sb3-ppo": (["--max-env-steps", "6144", "--eval-every-steps", "1024"], 3),
     "sb3-sac": (["--max-env-steps", "300", "--eval-every-steps", "50", "--net-arch", "16,16"], 3),
+    # SBX's keys and a coloured process: the random states a torch peer does not have
+    "sbx-sac": (
+        ["--max-env-steps", "300", "--eval-every-steps", "50", "--net-arch", "16,16"]
+        + ["--noise-color", "1"],
+        3,
+    ),
 }
+#: the family each peer's run trains
+POLICY = {"sb3-ppo": "gaussian", "sb3-sac": "gaussian", "sbx-sac": "cauchy"}
 
 
 def _command(algo: str, out: Path) -> list[str]:
@@ -37,7 +46,7 @@ def _command(algo: str, out: Path) -> list[str]:
         "--algo",
         algo,
         "--policy",
-        "gaussian",
+        POLICY[algo],
         "--seeds",
         "0",
         *budget,
@@ -80,17 +89,23 @@ def _stop_mid_run(algo: str, out: Path, folder: Path) -> str:
 
 
 def _parameters(folder: Path, algo: str) -> dict[str, Any]:
-    sb3 = peers.require_sb3()
-    model = getattr(sb3, peers.SB3_CLASSES[algo]).load(folder / "model.zip", device="cpu")
+    library = peers.require_library(algo)
+    model = getattr(library, peers.SB3_CLASSES[algo]).load(folder / "model.zip", device="cpu")
+    if uses_jax(model):
+        import jax
+
+        states = {"actor": model.policy.actor_state, "qf": model.policy.qf_state}
+        flat = jax.tree_util.tree_flatten_with_path({k: s.params for k, s in states.items()})[0]
+        return {jax.tree_util.keystr(path): torch.as_tensor(leaf.tolist()) for path, leaf in flat}
     return model.policy.state_dict()
 
 
-@pytest.mark.parametrize("algo", ["sb3-ppo", "sb3-sac"])
+@pytest.mark.parametrize("algo", ["sb3-ppo", "sb3-sac", "sbx-sac"])
 def test_a_sigterm_stopped_peer_continues_from_its_checkpoint_to_the_uninterrupted_numbers(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, algo: str
 ) -> None:
     stopped_out, whole_out = tmp_path / "stopped", tmp_path / "whole"
-    folder = stopped_out / "pmc" / f"{algo}-gaussian" / "seed_0"
+    folder = stopped_out / "pmc" / f"{algo}-{POLICY[algo]}" / "seed_0"
     stderr = _stop_mid_run(algo, stopped_out, folder)
     checkpoint = folder / PEER_CHECKPOINT_NAME
     steps = read_peer_record(checkpoint)["env_steps"]
@@ -119,7 +134,7 @@ def test_a_sigterm_stopped_peer_continues_from_its_checkpoint_to_the_uninterrupt
     assert after[: len(before)] == before and int(after[-1]["env_steps"]) >= budget
 
     assert main(_command(algo, whole_out)) == 0
-    whole = whole_out / "pmc" / f"{algo}-gaussian" / "seed_0"
+    whole = whole_out / "pmc" / f"{algo}-{POLICY[algo]}" / "seed_0"
     assert numbers_of_run(folder) == numbers_of_run(whole)
     resumed, uninterrupted = _parameters(folder, algo), _parameters(whole, algo)
     assert resumed.keys() == uninterrupted.keys()

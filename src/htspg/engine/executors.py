@@ -30,16 +30,11 @@ from typing import TYPE_CHECKING, Any, ClassVar, TextIO
 
 from htspg.errors import HtspgError, choice_error
 from htspg.runs.stopping import forwarding, reinstall, requested
+from htspg.threads import SINGLE_THREAD_ENV
 
 if TYPE_CHECKING:
     from htspg.engine.grid import Job
 
-#: environment variables that keep each worker on one core (numpy's BLAS, torch's OpenMP)
-SINGLE_THREAD_ENV = {
-    "OMP_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-}
 EXECUTORS = ("inprocess", "process", "ray")
 DEFAULT_RETRIES = 3
 ORPHAN_CHECK_SECONDS = 0.5

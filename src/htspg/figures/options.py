@@ -54,7 +54,7 @@ def with_peers(fig: Figure) -> Figure:
         if base is None:
             continue
         shared = {k: base.overrides[k] for k in SHARED_KEYS if k in base.overrides}
-        for algo in PEERS:
+        for algo in PEER_LABELS:
             peers.append(Entry(env, algo, "gaussian", dict(shared), label=PEER_LABELS[algo]))
     if not peers:
         return fig

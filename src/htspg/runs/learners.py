@@ -5,9 +5,10 @@ A learner says what it needs of a run as data — ``needs_step_budget``, ``polic
 checks it (:meth:`htspg.runs.config.TrainConfig.validate`): nothing here reads a config.
 
 htspg's own algorithms (:data:`htspg.algorithms.ALGORITHMS`) are trained by the native runner;
-the Stable-Baselines3 peers (``sb3-ppo``, ``sb3-sac``, with SB3's default hyperparameters) by
-:mod:`htspg.runs.sb3_trainer`. The trainers themselves are looked up by name in
-:mod:`htspg.runs.train`, so nothing here imports them.
+the peers — Stable-Baselines3's ``sb3-ppo`` and ``sb3-sac`` and SBX's ``sbx-sac`` (SB3's JAX
+sibling), with their libraries' default hyperparameters — by :mod:`htspg.runs.sb3_trainer`.
+The trainers themselves are looked up by name in :mod:`htspg.runs.train`, so nothing here
+imports them.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ ZOO_LIMIT = PolicyLimit(
 )
 
 
-def _exploration_limit(learner: SB3PPO | SB3SAC) -> PolicyLimit | None:
+def _exploration_limit(learner: SB3PPO | SB3SAC | SBXSAC) -> PolicyLimit | None:
     """The families a peer trains with its exploration settings (None: every one). Coloured
     noise, gSDE, pink-noise-rl and rl-zoo3's settings exclude one another (an error at
     validation); gSDE and pink-noise-rl are Gaussian."""
@@ -44,9 +45,9 @@ def _exploration_limit(learner: SB3PPO | SB3SAC) -> PolicyLimit | None:
         name
         for name, on in (
             ("noise_color", learner.noise_color > 0),
-            ("use_sde", learner.use_sde),
+            ("use_sde", getattr(learner, "use_sde", False)),
             ("pink_noise", getattr(learner, "pink_noise", False)),
-            ("zoo", learner.zoo),
+            ("zoo", getattr(learner, "zoo", False)),
         )
         if on
     ]
@@ -80,6 +81,8 @@ class SB3PPO:
     """SB3's gSDE (use_sde=True with SB3's other defaults; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-ppo"
+    #: the optional extra that installs its library
+    extra: ClassVar[str] = "sb3"
     #: SB3 trains to a step budget (``max_env_steps``), not to a number of iterations
     needs_step_budget: ClassVar[bool] = True
 
@@ -117,6 +120,8 @@ class SB3SAC:
     htspg[pink]; the Gaussian policy only)"""
 
     name: ClassVar[str] = "sb3-sac"
+    #: the optional extra that installs its library
+    extra: ClassVar[str] = "sb3"
     #: SB3 trains to a step budget (``max_env_steps``), not to a number of iterations
     needs_step_budget: ClassVar[bool] = True
 
@@ -130,8 +135,54 @@ class SB3SAC:
         return _exploration_limit(self)
 
 
-#: the Stable-Baselines3 peers by name (trainer ``sb3``; the optional extra ``htspg[sb3]``)
-PEERS: dict[str, type] = {cls.name: cls for cls in (SB3PPO, SB3SAC)}
+@dataclass
+class SBXSAC:
+    """SBX's SAC (``sbx.SAC``, SB3's JAX sibling) with its default hyperparameters, which are
+    SB3's: SBX's tanh-squashed Gaussian ``MlpPolicy`` for the white Gaussian with the exact
+    squashing correction, :class:`htspg.sbx.HeavyTailedSACPolicy` (the family squashed by tanh,
+    SBX's networks) otherwise; one environment copy."""
+
+    net_arch: tuple[int, ...] = (256, 256)
+    """hidden layers of SAC's actor and of each critic (SBX's default 256,256)"""
+    noise_color: float = 0.0
+    """colour β of the exploration noise (0 white, 1 pink, 2 red): each environment's noise
+    a Gaussian 1/f^β sequence through the family's marginal, restarted at episode starts
+    (htspg.sbx.HeavyTailedSACPolicy, any family)"""
+    squash_epsilon: float = 0.0
+    """ε of the squashing correction log(1 - a² + ε): 0 the exact one (SBX's), 1e-6 SB3's
+    (bounds the log-density of a saturated action, as in SB3's SAC)"""
+
+    name: ClassVar[str] = "sbx-sac"
+    #: the optional extra that installs its library
+    extra: ClassVar[str] = "sbx"
+    #: SBX trains to a step budget (``max_env_steps``), not to a number of iterations
+    needs_step_budget: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        check_layers("net_arch", self.net_arch)
+        self.noise_color = check_color(self.noise_color)
+        if not self.squash_epsilon >= 0:
+            raise HtspgError(
+                f"squash_epsilon={self.squash_epsilon} must be >= 0 (0: the exact correction)"
+            )
+
+    @property
+    def policy_limit(self) -> PolicyLimit | None:
+        """Every family trains (None)."""
+        return _exploration_limit(self)
+
+
+#: the peers by name, trained by the trainer ``sb3``: Stable-Baselines3's (extra
+#: ``htspg[sb3]``) and SBX's (``htspg[sbx]``)
+PEERS: dict[str, type] = {cls.name: cls for cls in (SB3PPO, SB3SAC, SBXSAC)}
+
+
+def peers_by_extra() -> dict[str, list[str]]:
+    """The peers' names by the optional extra that installs their library."""
+    grouped: dict[str, list[str]] = {}
+    for name, learner in PEERS.items():
+        grouped.setdefault(learner.extra, []).append(name)
+    return grouped
 
 
 def learner_names() -> list[str]:
@@ -149,7 +200,7 @@ def params_class(algo: str) -> type:
 
 
 def trainer_name(algo: str) -> str:
-    """``native`` for htspg's algorithms, ``sb3`` for the peers."""
+    """``native`` for htspg's algorithms, ``sb3`` for the peers (SBX's too: SB3's API)."""
     params_class(algo)
     return "sb3" if algo in PEERS else "native"
 
@@ -158,9 +209,11 @@ __all__ = [
     "PEERS",
     "SB3PPO",
     "SB3SAC",
+    "SBXSAC",
     "ZOO_LIMIT",
     "PolicyLimit",
     "learner_names",
     "params_class",
+    "peers_by_extra",
     "trainer_name",
 ]

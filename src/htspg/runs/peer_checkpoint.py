@@ -11,7 +11,8 @@ and SAC's replay buffer holds every transition so far. It holds:
 - ``env.pkl``: the training environments (each copy's state, its random generator, its time
   limit's and SB3 Monitor's counts) and a ``VecNormalize``'s statistics and running returns;
 - ``random.pkl``: the random states SB3 draws from (:data:`RANDOM_STATES`: Python's
-  ``random``, numpy's global generator, torch's, the action space's, gSDE's noise matrices);
+  ``random``, numpy's global generator, torch's, the action space's, gSDE's noise matrices;
+  SBX's JAX keys);
 - ``record.json``: the trainer's own record (format, fingerprint, budget, counters,
   progress rows, evaluation streams).
 
@@ -33,7 +34,8 @@ import json
 import pickle
 import random
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -92,6 +94,52 @@ def _set_action_space_state(model: Any, state: dict[str, Any]) -> None:
     model.action_space.np_random.bit_generator.state = state
 
 
+#: SBX's JAX keys, by owner: the algorithm's (its updates' draws) and its policy's (acting:
+#: ``noise_key`` is split off ``key`` before each action)
+JAX_KEYS = (("model", "key"), ("policy", "key"), ("policy", "noise_key"))
+
+
+def _key_owners(model: Any) -> dict[str, Any]:
+    return {"model": model, "policy": model.policy}
+
+
+def _jax_keys(model: Any) -> dict[str, np.ndarray] | None:
+    """SBX's keys (:data:`JAX_KEYS`) as arrays, None for a torch model. ``load`` reseeds the
+    algorithm's key from its seed, so a resumed run needs them back."""
+    if not hasattr(model.policy, "noise_key"):  # SBX's policies have one, SB3's none
+        return None
+    owners = _key_owners(model)
+    return {f"{o}.{k}": np.asarray(getattr(owners[o], k)) for o, k in JAX_KEYS}
+
+
+def _set_jax_keys(model: Any, keys: dict[str, np.ndarray] | None) -> None:
+    if keys is None:
+        return
+    import jax.numpy as jnp
+
+    owners = _key_owners(model)
+    for owner, name in JAX_KEYS:
+        setattr(owners[owner], name, jnp.asarray(keys[f"{owner}.{name}"]))
+
+
+@contextmanager
+def jax_keys_seeded(model: Any, seed: int) -> Iterator[None]:
+    """Inside, an SBX policy acts from keys derived from ``seed``; on leaving, its keys are
+    put back, so that acting inside (an evaluation) never moves what training draws. A torch
+    model is left alone."""
+    saved = _jax_keys(model)
+    if saved is None:
+        yield
+        return
+    import jax
+
+    model.policy.key = model.policy.noise_key = jax.random.PRNGKey(seed % 2**32)
+    try:
+        yield
+    finally:
+        _set_jax_keys(model, saved)
+
+
 #: the random states a peer draws from, each a (capture, restore) pair of functions of the
 #: model: SB3 samples actions from torch's generator, SAC's first steps from the action
 #: space's, PPO's minibatches and the replay buffer's samples from numpy's global one
@@ -108,6 +156,7 @@ RANDOM_STATES: dict[str, tuple[Callable[[Any], Any], Callable[[Any, Any], None]]
         _set_action_space_state,
     ),
     "gsde_noise": (_gsde_noise, _set_gsde_noise),
+    "jax_keys": (_jax_keys, _set_jax_keys),
 }
 
 
@@ -269,6 +318,7 @@ __all__ = [
     "capture_random_state",
     "env_saved",
     "env_state",
+    "jax_keys_seeded",
     "load_peer_checkpoint",
     "model_bytes",
     "read_peer_record",

@@ -1,5 +1,5 @@
-"""The SB3 model and the vectorized training environment of a Stable-Baselines3 peer's
-config (:mod:`htspg.runs.sb3_trainer` trains them into run folders)."""
+"""The model and the vectorized training environment of a peer's config — Stable-Baselines3's
+PPO and SAC, SBX's SAC (:mod:`htspg.runs.sb3_trainer` trains them into run folders)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,10 @@ from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
 from htspg.runs.config import TrainConfig
 
-#: the SB3 class behind each peer name
-SB3_CLASSES = {"sb3-ppo": "PPO", "sb3-sac": "SAC"}
+#: the class behind each peer name, in its library (``stable_baselines3``, ``sbx``)
+SB3_CLASSES = {"sb3-ppo": "PPO", "sb3-sac": "SAC", "sbx-sac": "SAC"}
+#: the peers with one environment copy (SAC's)
+ONE_COPY = ("sb3-sac", "sbx-sac")
 #: environment copies PPO steps together (SB3's 2048-step rollout split over them)
 PPO_ENVS = 8
 #: SB3's default rollout length of PPO (``n_steps`` with one environment)
@@ -21,16 +23,17 @@ PPO_ROLLOUT = 2048
 
 
 def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> tuple[Any, Any]:
-    """The SB3 model of a peer config and its (vectorized) training environment
-    (:func:`make_env`).
+    """The model of a peer config, built by its library's module ``sb3`` (SB3's or SBX's), and
+    its (vectorized) training environment (:func:`make_env`).
 
     ``sb3-ppo``'s policy is SB3's ``MlpPolicy`` for ``gaussian`` and
     :class:`htspg.sb3.HeavyTailedPolicy` of the config's family (and shape parameter)
     otherwise, its rollout SB3's 2048 steps split over the copies. ``sb3-sac`` has SB3's SAC
     ``MlpPolicy`` for ``gaussian`` and :class:`htspg.sb3.HeavyTailedSACPolicy` (the family
-    squashed by tanh, SB3's SAC networks) otherwise, its networks ``net_arch``. With ``zoo``,
-    both take rl-zoo3's tuned settings for the environment instead
-    (:mod:`htspg.runs.zoo`).
+    squashed by tanh, SB3's SAC networks) otherwise, its networks ``net_arch``. ``sbx-sac`` has
+    SBX's SAC ``MlpPolicy`` for ``gaussian`` (with the exact squashing correction) and
+    :class:`htspg.sbx.HeavyTailedSACPolicy` otherwise. With ``zoo``, the SB3 peers take
+    rl-zoo3's tuned settings for the environment instead (:mod:`htspg.runs.zoo`).
 
     The exploration noise is white unless the learner asks otherwise: ``noise_color`` > 0
     takes the htspg policy of the family (the Gaussian too) with that colour, one sequence a
@@ -42,45 +45,55 @@ def make_model(sb3: Any, config: TrainConfig, task: BatchedTask, seed: int) -> t
     env = make_env(config, task, seed)
     cls = model_class(sb3, config)
     learner = config.learner()
-    if learner.zoo:
+    if getattr(learner, "zoo", False):
         from htspg.runs.zoo import zoo_settings
 
         zoo = zoo_settings(config.algo, train_env_id(task))
         return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **zoo.kwargs), env
-    policy: Any = "MlpPolicy"
-    kwargs: dict[str, Any] = {}
-    if config.policy != "gaussian" or learner.noise_color > 0:
-        from htspg.sb3 import HeavyTailedPolicy, HeavyTailedSACPolicy
-
-        policy = HeavyTailedSACPolicy if config.algo == "sb3-sac" else HeavyTailedPolicy
-        kwargs["policy_kwargs"] = {
-            "family": config.policy,
-            "family_kwargs": dict(config.family_params),
-        }
-        if learner.noise_color > 0:
-            kwargs["policy_kwargs"].update(
-                noise_color=learner.noise_color, noise_seq_len=episode_length(env_id)
-            )
-    if learner.use_sde:
+    policy, policy_kwargs = _policy(config, env_id)
+    kwargs: dict[str, Any] = {"policy_kwargs": policy_kwargs} if policy_kwargs else {}
+    if getattr(learner, "use_sde", False):
         kwargs["use_sde"] = True
-    if config.algo == "sb3-sac":
+    if config.algo in ONE_COPY:
         kwargs.setdefault("policy_kwargs", {})["net_arch"] = list(learner.net_arch)
         model = cls(policy, env, seed=seed, device="cpu", verbose=0, **kwargs)
-        if learner.pink_noise:
+        if getattr(learner, "pink_noise", False):
             model.actor.action_dist = pink_noise_dist(env_id, model, seed)
         return model, env
     kwargs["n_steps"] = PPO_ROLLOUT // PPO_ENVS
     return cls(policy, env, seed=seed, device="cpu", verbose=0, **kwargs), env
 
 
+def _policy(config: TrainConfig, env_id: str) -> tuple[Any, dict[str, Any]]:
+    """The policy of a peer config and the keywords of htspg's (none for the library's own
+    ``MlpPolicy``): the library's for the white Gaussian (SBX's: with the exact squashing
+    correction), htspg's policy of the family otherwise."""
+    learner = config.learner()
+    epsilon = getattr(learner, "squash_epsilon", 0.0)
+    if config.policy == "gaussian" and learner.noise_color == 0 and epsilon == 0:
+        return "MlpPolicy", {}
+    if config.algo == "sbx-sac":
+        from htspg.sbx import HeavyTailedSACPolicy as policy
+    else:
+        from htspg.sb3 import HeavyTailedPolicy, HeavyTailedSACPolicy
+
+        policy = HeavyTailedSACPolicy if config.algo == "sb3-sac" else HeavyTailedPolicy
+    kwargs: dict[str, Any] = {"family": config.policy, "family_kwargs": dict(config.family_params)}
+    if epsilon > 0:
+        kwargs["squash_epsilon"] = epsilon
+    if learner.noise_color > 0:
+        kwargs.update(noise_color=learner.noise_color, noise_seq_len=episode_length(env_id))
+    return policy, kwargs
+
+
 def model_class(sb3: Any, config: TrainConfig) -> Any:
-    """The SB3 class that trains a peer config (``PPO``, ``SAC``)."""
+    """The class of the library ``sb3`` that trains a peer config (``PPO``, ``SAC``)."""
     return getattr(sb3, SB3_CLASSES[config.algo])
 
 
 def make_env(config: TrainConfig, task: BatchedTask, seed: int) -> Any:
     """The vectorized training environment of a peer config: :data:`PPO_ENVS` copies for
-    ``sb3-ppo``, one for ``sb3-sac``; with ``zoo``, rl-zoo3's number of copies and, if it
+    ``sb3-ppo``, one for the SACs; with ``zoo``, rl-zoo3's number of copies and, if it
     normalizes, a ``VecNormalize`` around them. Each copy is the task's Gymnasium face, or the
     Gymnasium environment the task names as ``train_env_id`` (``mcc``: Gymnasium's own
     ``MountainCarContinuous-v0``)."""
@@ -88,7 +101,7 @@ def make_env(config: TrainConfig, task: BatchedTask, seed: int) -> Any:
     from stable_baselines3.common.env_util import make_vec_env
 
     env_id = train_env_id(task)
-    if config.learner().zoo:
+    if getattr(config.learner(), "zoo", False):
         from stable_baselines3.common.vec_env import VecNormalize
 
         from htspg.runs.zoo import zoo_settings
@@ -96,7 +109,7 @@ def make_env(config: TrainConfig, task: BatchedTask, seed: int) -> Any:
         zoo = zoo_settings(config.algo, env_id)
         env = make_vec_env(lambda: gym.make(env_id), n_envs=zoo.n_envs, seed=seed)
         return env if zoo.normalize is None else VecNormalize(env, **zoo.normalize)
-    copies = 1 if config.algo == "sb3-sac" else PPO_ENVS
+    copies = 1 if config.algo in ONE_COPY else PPO_ENVS
     return make_vec_env(lambda: gym.make(env_id), n_envs=copies, seed=seed)
 
 
@@ -131,6 +144,7 @@ def train_env_id(task: BatchedTask) -> str:
 
 
 __all__ = [
+    "ONE_COPY",
     "PPO_ENVS",
     "PPO_ROLLOUT",
     "SB3_CLASSES",

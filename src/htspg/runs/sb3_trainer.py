@@ -50,12 +50,9 @@ seed from it to the numbers of an uninterrupted run. A finished seed deletes its
 
 from __future__ import annotations
 
-import copy
 import json
 import pickle
 import time
-from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,7 +65,6 @@ from htspg.envs import make_task
 from htspg.envs.base import BatchedTask
 from htspg.errors import HtspgError
 from htspg.runs.config import TrainConfig, fingerprint_diff
-from htspg.runs.evaluation import Evaluation
 from htspg.runs.files import write_json, write_progress
 from htspg.runs.folder import (
     CHECKPOINT_SECONDS,
@@ -97,6 +93,7 @@ from htspg.runs.peer_checkpoint import (
     rollout_callback,
     save_peer_checkpoint,
 )
+from htspg.runs.peer_evaluation import colour_of, evaluate_model, evaluate_modes
 from htspg.runs.sb3_models import (
     PPO_ENVS,
     SB3_CLASSES,
@@ -108,6 +105,7 @@ from htspg.runs.sb3_models import (
     train_env_id,
 )
 from htspg.runs.stopping import RunStopped, requested
+from htspg.threads import default_to_one_thread
 
 
 def require_sb3() -> Any:
@@ -122,118 +120,30 @@ def require_sb3() -> Any:
     return stable_baselines3
 
 
-def evaluate_model(
-    model: Any,
-    task: BatchedTask,
-    rng: np.random.Generator,
-    episodes: int,
-    deterministic: bool = False,
-) -> Evaluation:
-    """Play ``episodes`` fixed-length episodes of ``task`` with the SB3 model's stochastic
-    policy, or with ``deterministic`` its ``predict(obs, deterministic=True)`` action.
-
-    Initial states come from ``rng``; the actions are sampled under a torch generator seeded
-    from ``rng`` and restored afterwards. A model trained on normalized observations
-    (``VecNormalize``, as rl-zoo3's ``normalize: true``) sees them normalized by its training
-    statistics. Results are shaped ``[1]`` (one seed), as
-    :func:`~htspg.runs.evaluation.evaluate` gives them.
-
-    Coloured noise: each episode its own sequence of a fresh process (:func:`_act`);
-    pink-noise-rl's process, shared by the episodes, is put back after (:func:`_pink_kept`).
-    """
-    normalizer = model.get_vec_normalize_env()
-    state = task.initial_state(rng, episodes)
-    active = np.arange(episodes)
-    total_return = np.zeros(episodes)
-    length = np.zeros(episodes)
-    totals = {name: np.zeros(episodes) for name in task.event_reduce}
-    colour = None if deterministic else _colour(model)
-    with torch.random.fork_rng(devices=[]), _pink_kept(model), ExitStack() as stack:
-        seed = int(rng.integers(2**62))
-        torch.manual_seed(seed)
-        if colour is not None:
-            stack.enter_context(colour.fresh(episodes, seed))
-        for _ in range(task.max_episode_steps):
-            obs = task.observe(state).astype(np.float32)
-            if normalizer is not None:
-                obs = normalizer.normalize_obs(obs)
-            action = _act(model, obs, deterministic, active, 0 if colour is None else episodes)
-            tr = task.step(state, np.asarray(action, np.float64).reshape(len(active), -1))
-            total_return[active] += tr.reward
-            length[active] += 1
-            for name, values in tr.events.items():
-                totals[name][active] += values
-            keep = ~tr.terminated
-            active, state = active[keep], tr.next_state[keep]
-            if not active.size:
-                break
-    events = {}
-    for name, reduce in task.event_reduce.items():
-        if reduce == "any":
-            per_episode = (totals[name] > 0).astype(np.float64)
-        elif reduce == "mean":
-            per_episode = totals[name] / length
-        else:
-            per_episode = totals[name]
-        events[name] = np.array([per_episode.mean()])
-    return Evaluation(
-        success_rate=events[task.success_event],
-        mean_return=np.array([total_return.mean()]),
-        events=events,
-        episode_length=np.array([length.mean()]),
-    )
-
-
-def _act(
-    model: Any, obs: np.ndarray, deterministic: bool, active: np.ndarray, episodes: int
-) -> Any:
-    """The model's actions at ``obs``, the observations of the unfinished episodes
-    ``active``; with ``episodes`` > 0 the model sees one row per episode, the finished ones
-    padded, so that each row keeps its episode's coloured sequence (from the process of
-    ``episodes`` sequences that :func:`evaluate_model` seeds like its torch generator, and
-    puts away afterwards, so that training's process continues as if untouched)."""
-    if not episodes:
-        return model.predict(obs, deterministic=deterministic)[0]
-    padded = np.zeros((episodes, *obs.shape[1:]), np.float32)
-    padded[active] = obs
-    return model.predict(padded, deterministic=deterministic)[0][active]
-
-
-def _colour(model: Any) -> Any:
-    """The policy's coloured exploration (:class:`htspg.sb3.ColoredExploration`), if any."""
-    policy = model.policy
-    return getattr(getattr(policy, "actor", policy), "colour", None)
-
-
-def _pink_process_owner(model: Any) -> Any:
-    """The action distribution holding pink-noise-rl's process (its ``gen``), if any."""
-    dist = getattr(getattr(model.policy, "actor", None), "action_dist", None)
-    return dist if type(dist).__module__.startswith("pink.") else None
-
-
-@contextmanager
-def _pink_kept(model: Any) -> Iterator[None]:
-    """Restore pink-noise-rl's process (its distribution's ``gen``) on leaving: evaluating the
-    model does not move the noise its training draws. Inside, ``PinkNoiseDist`` acts as
-    shipped: every episode gets the same value of its one sequence."""
-    owner = _pink_process_owner(model)
-    saved = None if owner is None else copy.deepcopy(owner.gen)
+def require_sbx() -> Any:
+    """The ``sbx`` module (XLA kept on one thread unless ``XLA_FLAGS`` says otherwise), or an
+    error saying how to install it."""
+    default_to_one_thread(("XLA_FLAGS",))
     try:
-        yield
-    finally:
-        if owner is not None:
-            owner.gen = saved
+        import sbx
+    except ImportError as exc:
+        raise HtspgError(
+            "the SBX peer (sbx-sac) needs SBX: install htspg[sbx] (pip install 'htspg[sbx]')"
+        ) from exc
+    return sbx
 
 
-def evaluate_modes(
-    model: Any, task: BatchedTask, rngs: dict[str, np.random.Generator], episodes: int
-) -> dict[str, Evaluation]:
-    """:func:`evaluate_model` in both modes (stochastic ``""``, deterministic ``"det_"``),
-    each on its own stream."""
-    return {
-        mode: evaluate_model(model, task, rngs[mode], episodes, deterministic=mode == "det_")
-        for mode in MODE_STREAMS
-    }
+def require_library(algo: str) -> Any:
+    """The module of the library that trains the peer ``algo`` (:func:`require_sb3`,
+    :func:`require_sbx`)."""
+    return require_sbx() if PEERS[algo].extra == "sbx" else require_sb3()
+
+
+def require_libraries(algos: set[str]) -> None:
+    """Check, before anything runs, that the libraries of the peers among ``algos`` are
+    installed (an error saying how to install the first one missing)."""
+    for algo in sorted(algos & set(PEERS)):
+        require_library(algo)
 
 
 @dataclass
@@ -337,7 +247,8 @@ class _Recorder:
 
 
 def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResult:
-    """Train every seed of an ``sb3-ppo`` / ``sb3-sac`` config into its run folder.
+    """Train every seed of a peer config (``sb3-ppo``, ``sb3-sac``, ``sbx-sac``) into its run
+    folder.
 
     Seeds run one after another; a finished seed is reused, an unfinished one resumes from
     its checkpoint (``restart``: every seed starts over).
@@ -345,7 +256,7 @@ def train_peer(config: TrainConfig, out: Path, options: TrainOptions) -> RunResu
     config.validate()
     if config.algo not in PEERS:
         raise HtspgError(f"train_peer trains {', '.join(PEERS)}, not {config.algo!r}")
-    sb3 = require_sb3()
+    sb3 = require_library(config.algo)
     started = time.perf_counter()
     torch.set_num_threads(1)
     check_writable(out)
@@ -405,7 +316,7 @@ def _start(
 ) -> _Recorder:
     """A seed at step 0: its model, config files and the initial policy's evaluation row."""
     model, _ = make_model(sb3, config, task, seed)
-    _write_config(folder, config, task, model, seed, sb3.__version__)
+    _write_config(folder, config, task, model, seed, sb3)
     recorder = _Recorder(model, config, task, _seed_streams(seed), folder, bar, time.perf_counter())
     recorder.record(0)
     return recorder
@@ -471,7 +382,7 @@ def _train_seed(
     recorder = (_resume if resumes else _start)(sb3, config, task, folder, seed, bar)
     model = recorder.model
     callback: Any = rollout_callback(recorder.on_step, recorder.on_rollout_start)
-    if _colour(model) is not None:  # each episode restarts its environment's sequence
+    if colour_of(model) is not None:  # each episode restarts its environment's sequence
         from stable_baselines3.common.callbacks import CallbackList
 
         from htspg.sb3 import ColoredNoiseCallback
@@ -504,12 +415,24 @@ def _train_seed(
     return summary
 
 
+def parameter_count(model: Any) -> int:
+    """The number of trained parameters of a peer's policy: torch's (SB3) or the JAX arrays of
+    its train states (SBX's actor, critics and entropy coefficient are not torch modules)."""
+    torch_count = sum(p.numel() for p in model.policy.parameters())
+    if torch_count:
+        return int(torch_count)
+    import jax
+
+    states = [getattr(model.policy, n, None) for n in ("actor_state", "qf_state")]
+    leaves = jax.tree_util.tree_leaves([s.params for s in states if s is not None])
+    return int(sum(leaf.size for leaf in leaves))
+
+
 def _write_config(
-    folder: Path, config: TrainConfig, task: BatchedTask, model: Any, seed: int, version: str
+    folder: Path, config: TrainConfig, task: BatchedTask, model: Any, seed: int, library: Any
 ) -> None:
     """``config.json`` as the runner writes it, and SB3's own hyperparameters in ``sb3.json``."""
-    num_params = sum(p.numel() for p in model.policy.parameters())
-    write_config(folder, config, seed, task, int(num_params))
+    write_config(folder, config, seed, task, parameter_count(model))
     hyper = {
         key: value if isinstance(value, int | float | str | bool) or value is None else repr(value)
         for key, value in sorted(vars(model).items())
@@ -536,7 +459,7 @@ def _write_config(
         )
     }
     record: dict[str, Any] = {}
-    if config.learner().zoo:
+    if getattr(config.learner(), "zoo", False):
         from htspg.runs.zoo import zoo_entry
 
         source, entry = zoo_entry(config.algo, train_env_id(task))
@@ -548,10 +471,11 @@ def _write_config(
         folder / "sb3.json",
         {
             "class": SB3_CLASSES[config.algo],
+            "library": library.__name__,
             "policy": type(model.policy).__name__,
             "family": config.policy,
             "n_envs": int(model.n_envs),
-            "stable_baselines3_version": version,
+            f"{library.__name__}_version": library.__version__,
             "hyperparameters": hyper,
             "policy_architecture": repr(model.policy),
             **record,
@@ -568,7 +492,11 @@ __all__ = [
     "make_env",
     "make_model",
     "model_class",
+    "parameter_count",
+    "require_libraries",
+    "require_library",
     "require_sb3",
+    "require_sbx",
     "train_env_id",
     "train_peer",
 ]

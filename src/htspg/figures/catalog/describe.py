@@ -20,10 +20,12 @@ def _names(names: list[str]) -> str:
 
 def needs(fig: Figure) -> str:
     """The optional extras a figure needs, in words (empty: none)."""
-    if not any(e.algo in PEERS for e in fig.entries):
+    extras = sorted({PEERS[e.algo].extra for e in fig.entries if e.algo in PEERS})
+    if not extras:
         return ""
     zoo = any(e.overrides.get("zoo") for e in fig.entries)
-    return "needs htspg[sb3]" + (" and, for its rl-zoo3 rows, htspg[zoo]" if zoo else "")
+    listed = _names([f"htspg[{extra}]" for extra in extras])
+    return f"needs {listed}" + (" and, for its rl-zoo3 rows, htspg[zoo]" if zoo else "")
 
 
 def figure_choices() -> str:

@@ -4,13 +4,16 @@ the noise (family: Gaussian, Student-t ν = 2, Cauchy) crossed with its colour (
 against the noise users install instead: SB3's SAC and PPO as shipped, SB3's gSDE and
 pink-noise-rl's ``PinkNoiseDist``, each run as its users run it.
 
-The grid's SAC is :data:`GRID_SAC`. With SBX's (SB3's JAX sibling, ≈ 3× SB3's SAC here at
-64-64, docs/sbx.md) its Gaussian white cell is SBX's own SAC and SB3's SAC as shipped a row of
-its own, the reference every row is compared with, so that the two libraries' agreement is
-read off the same table; with SB3's, the grid's Gaussian white cell is that reference. SBX's
-policies (:mod:`htspg.sbx`) have no run-folder learner yet, so the grid runs on SB3's SAC.
-PPO (SB3's; 1.7 k steps/s) runs the grid on the three cheap tasks. Every SAC row has 64-64 networks
-(rl-zoo3's for MountainCarContinuous; SB3's default is 256-256) — the one change from the
+The grid's SAC is SBX's (:data:`GRID_SAC`; SB3's JAX sibling, ≈ 3× SB3's SAC here at 64-64,
+docs/sbx.md) with htspg's policy (:class:`htspg.sbx.HeavyTailedSACPolicy`) in every cell, the
+white Gaussian too, and SB3's squashing correction ``log(1 - a² + 10⁻⁶)`` in every cell
+(:data:`MAP_SQUASH_EPSILON`): the cells differ only in the family and the colour, the
+log-density of a saturated action is bounded as in SB3's SAC, and SBX's exact correction, whose
+expectation under a Cauchy is −∞, stays out of the entropy term. SB3's SAC as shipped is a row
+of its own, the reference every SAC row is compared with, so that the two libraries'
+agreement is read off the same table (SB3's and SBX's white Gaussian). PPO (SB3's; 1.7 k
+steps/s) runs the grid on the three cheap tasks. Every SAC row has 64-64 networks (rl-zoo3's
+for MountainCarContinuous; SB3's and SBX's default is 256-256) — the one change from the
 shipped defaults, the same for every row; nothing else is tuned, per cell or per task.
 
 On DeepMind Control's ball_in_cup-catch (≈ 10⁵ SAC steps a seed) the whole grid does not
@@ -32,8 +35,9 @@ from htspg.figures.figure import Entry, Figure, Size, entry_key, share_words, st
 #: the grid: the families of the noise's marginal and the colours β of its sequence
 MAP_FAMILIES = ("gaussian", "student-t", "cauchy")
 MAP_BETAS = (0.0, 1.0, 2.0)
-#: the learner of the SAC grid, and of the SAC competitors (SB3's, as users install them)
-GRID_SAC = "sb3-sac"
+#: the learner of the SAC grid (SBX's), and of the SAC competitors (SB3's, as users install
+#: them)
+GRID_SAC = "sbx-sac"
 SB3_SAC = "sb3-sac"
 SB3_PPO = "sb3-ppo"
 #: step budgets per seed, per task and learner: SAC's at least MountainCarContinuous's 5·10⁴
@@ -53,6 +57,8 @@ COSTLY_TASK = "ball-in-cup"
 SINGLED_OUT: tuple[tuple[str, float], ...] = ()
 #: SAC's networks in every SAC row
 MAP_SAC_NET = (64, 64)
+#: the squashing correction's ε in every cell of the SBX grid (SB3's SAC's)
+MAP_SQUASH_EPSILON = 1e-6
 #: evaluations per run, and ``--quick``'s share of the budgets, evaluations and seeds
 MAP_EVALUATIONS = 10
 MAP_QUICK_FACTOR = 0.1
@@ -96,6 +102,8 @@ def grid_entry(env: str, algo: str, family: str, beta: float) -> Entry:
     overrides: dict[str, Any] = {"noise_color": beta, "tag": _tag(beta)}
     if kind == "sac":
         overrides["net_arch"] = MAP_SAC_NET
+    if algo.startswith("sbx"):
+        overrides["squash_epsilon"] = MAP_SQUASH_EPSILON
     label = f"{kind.upper()} ({library}, {FAMILY_LABELS[family]}, β = {beta:g})"
     return Entry(env, algo, family, overrides, label, panel=panel_name(env, kind))
 
@@ -182,7 +190,7 @@ def figures() -> tuple[Figure, ...]:
         Figure(
             "exploration-map",
             "Exploration map for sparse rewards: the noise's tail (Gaussian, Student-t ν=2, "
-            "Cauchy) × its colour (β = 0, 1, 2) in SAC and PPO (SB3), against SB3's SAC "
+            "Cauchy) × its colour (β = 0, 1, 2) in SAC (SBX) and PPO (SB3), against SB3's SAC "
             "and PPO as shipped, SB3's gSDE and pink-noise-rl, on MountainCarContinuous-v0, "
             "Sparse Pendulum, Pathological Mountain Car and ball_in_cup-catch (DMC)",
             tuple(entries),
