@@ -210,38 +210,43 @@ def make_family(name: str, **params: float) -> Family:
         raise HtspgError(f"policy family {name!r} does not take parameters {params}") from exc
 
 
-@register_family("gaussian")
-def _gaussian() -> Family:
-    return Family(
-        "gaussian",
-        Normal,
-        lambda rng, shape: rng.standard_normal(shape),
-        "norm",
-        dlogf=lambda z: -z,
-    )
+def _register_fixed(
+    name: str,
+    distribution: TorchFactory,
+    standard_noise: StandardSampler,
+    scipy_name: str,
+    dlogf: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    heavy_tailed: bool = False,
+) -> None:
+    """Register a family without shape parameters: its factory takes no arguments."""
+
+    def factory() -> Family:
+        return Family(
+            name, distribution, standard_noise, scipy_name, heavy_tailed=heavy_tailed, dlogf=dlogf
+        )
+
+    register_family(name)(factory)
 
 
-@register_family("cauchy")
-def _cauchy() -> Family:
-    return Family(
-        "cauchy",
-        Cauchy,
-        lambda rng, shape: rng.standard_cauchy(shape),
-        "cauchy",
-        heavy_tailed=True,
-        dlogf=lambda z: -2.0 * z / (1.0 + z * z),
-    )
-
-
-@register_family("laplace")
-def _laplace() -> Family:
-    return Family(
-        "laplace",
-        Laplace,
-        lambda rng, shape: rng.laplace(0.0, 1.0, shape),
-        "laplace",
-        dlogf=lambda z: -np.sign(z),
-    )
+# Registration order is the order of `htspg list`, the --policy choices and the JAX table.
+_register_fixed(
+    "gaussian", Normal, lambda rng, shape: rng.standard_normal(shape), "norm", lambda z: -z
+)
+_register_fixed(
+    "cauchy",
+    Cauchy,
+    lambda rng, shape: rng.standard_cauchy(shape),
+    "cauchy",
+    lambda z: -2.0 * z / (1.0 + z * z),
+    heavy_tailed=True,
+)
+_register_fixed(
+    "laplace",
+    Laplace,
+    lambda rng, shape: rng.laplace(0.0, 1.0, shape),
+    "laplace",
+    lambda z: -np.sign(z),
+)
 
 
 @register_family("student-t")
@@ -265,15 +270,13 @@ def _student_t(nu: float = 2.0) -> Family:
     )
 
 
-@register_family("logistic")
-def _logistic() -> Family:
-    return Family(
-        "logistic",
-        Logistic,
-        lambda rng, shape: rng.logistic(0.0, 1.0, shape),
-        "logistic",
-        dlogf=lambda z: -np.tanh(0.5 * z),
-    )
+_register_fixed(
+    "logistic",
+    Logistic,
+    lambda rng, shape: rng.logistic(0.0, 1.0, shape),
+    "logistic",
+    lambda z: -np.tanh(0.5 * z),
+)
 
 
 @register_family("gen-gaussian")
@@ -303,12 +306,10 @@ def _gen_gaussian(shape: float = 1.5) -> Family:
     )
 
 
-@register_family("gumbel")
-def _gumbel() -> Family:
-    return Family(
-        "gumbel",
-        Gumbel,
-        lambda rng, shape: rng.gumbel(0.0, 1.0, shape),
-        "gumbel_r",
-        dlogf=lambda z: np.exp(-z) - 1.0,
-    )
+_register_fixed(
+    "gumbel",
+    Gumbel,
+    lambda rng, shape: rng.gumbel(0.0, 1.0, shape),
+    "gumbel_r",
+    lambda z: np.exp(-z) - 1.0,
+)

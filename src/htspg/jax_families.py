@@ -52,52 +52,47 @@ class JaxFamily:
         return self.log_density((value - loc) / scale, param) - jnp.log(scale)
 
 
-def _gaussian_log_density(z: jax.Array, _: jax.Array | float) -> jax.Array:
+def _gaussian_log_density(z: jax.Array) -> jax.Array:
     # TFP's Normal.log_prob, term for term, so the gaussian family matches SBX's own SAC
     return -0.5 * jnp.square(z) - 0.5 * jnp.log(2.0 * jnp.pi)
 
 
+def _logistic_log_density(z: jax.Array) -> jax.Array:
+    # -z - 2 softplus(-z), finite far in both tails (jax's own logpdf overflows there)
+    return -z - 2.0 * jax.nn.softplus(-z)
+
+
+def _fixed(
+    name: str,
+    sample: Callable[[jax.Array, tuple[int, ...]], jax.Array],
+    log_density: Callable[[jax.Array], jax.Array],
+) -> JaxFamily:
+    """A family without a shape parameter: its sampler and log-density ignore the third
+    argument that :data:`JaxSampler` and :data:`JaxLogDensity` pass."""
+    return JaxFamily(name, lambda key, shape, _: sample(key, shape), lambda z, _: log_density(z))
+
+
+# in htspg.distributions' registration order, which jax_family_names() keeps
 _JAX_FAMILIES: dict[str, JaxFamily] = {
     family.name: family
     for family in [
-        JaxFamily(
-            "gaussian",
-            lambda key, shape, _: jax.random.normal(key, shape),
-            _gaussian_log_density,
-        ),
-        JaxFamily(
-            "cauchy",
-            lambda key, shape, _: jax.random.cauchy(key, shape),
-            lambda z, _: jstats.cauchy.logpdf(z),
-        ),
-        JaxFamily(
-            "laplace",
-            lambda key, shape, _: jax.random.laplace(key, shape),
-            lambda z, _: jstats.laplace.logpdf(z),
-        ),
+        _fixed("gaussian", jax.random.normal, _gaussian_log_density),
+        _fixed("cauchy", jax.random.cauchy, jstats.cauchy.logpdf),
+        _fixed("laplace", jax.random.laplace, jstats.laplace.logpdf),
         JaxFamily(
             "student-t",
             lambda key, shape, nu: jax.random.t(key, nu, shape),
             lambda z, nu: jstats.t.logpdf(z, nu),
             "nu",
         ),
-        JaxFamily(
-            "logistic",
-            lambda key, shape, _: jax.random.logistic(key, shape),
-            # -z - 2 softplus(-z), finite far in both tails (jax's own logpdf overflows there)
-            lambda z, _: -z - 2.0 * jax.nn.softplus(-z),
-        ),
+        _fixed("logistic", jax.random.logistic, _logistic_log_density),
         JaxFamily(
             "gen-gaussian",
             lambda key, shape, beta: jax.random.generalized_normal(key, beta, shape),
             lambda z, beta: jstats.gennorm.logpdf(z, beta),
             "shape",
         ),
-        JaxFamily(
-            "gumbel",
-            lambda key, shape, _: jax.random.gumbel(key, shape),
-            lambda z, _: jstats.gumbel_r.logpdf(z),
-        ),
+        _fixed("gumbel", jax.random.gumbel, jstats.gumbel_r.logpdf),
     ]
 }
 
