@@ -40,21 +40,19 @@ def delta_schedule(
     history: Array,
     iteration: int,
     average_return: float,
-    *,
-    warmup: int = 50,
-    decay: float = 0.95,
-    floor: float = 5e-7,
+    settings: GuidanceSettings | None = None,
 ) -> tuple[float, Array]:
     """δ for iteration ``iteration`` (0-based) and the updated return history (LOGO's
-    ``main_loop``).
+    ``main_loop``), with the warm-up, decay and floor of ``settings`` (default: LOGO's).
 
-    After ``warmup`` iterations, δ ← max(floor, decay·δ) whenever the mean of the recent
+    After ``warmup`` iterations, δ ← max(delta_floor, decay·δ) whenever the mean of the recent
     training average returns is below this iteration's; then this iteration's return joins the
     history. ``history`` is a fixed-length window, oldest first, NaN where empty; it starts
     as ``[0, NaN, …]``, as LOGO's ``deque([0], maxlen=10)``.
     """
-    if iteration > warmup and np.nanmean(history) < average_return:
-        delta = max(floor, delta * decay)
+    s = GuidanceSettings() if settings is None else settings
+    if iteration > s.warmup and np.nanmean(history) < average_return:
+        delta = max(s.delta_floor, delta * s.decay)
     history = history.copy()
     empty = np.flatnonzero(np.isnan(history))
     if empty.size:
@@ -156,15 +154,12 @@ class Guidance:
 
     def schedule(self, state: State, seed: int, key: str, average_return: float) -> float:
         """Advance seed ``seed``'s schedule ``key`` by one iteration, in place; its new value."""
-        s = self.settings
         value, state["history"][seed] = delta_schedule(
             float(state[key][seed]),
             state["history"][seed],
             int(state["iteration"][seed]),
             average_return,
-            warmup=s.warmup,
-            decay=s.decay,
-            floor=s.delta_floor,
+            self.settings,
         )
         state[key][seed] = value
         return value
