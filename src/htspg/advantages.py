@@ -21,7 +21,7 @@ import scipy.signal
 import torch
 from numpy.typing import NDArray
 
-from htspg.policies import MLPLocation
+from htspg.policies import ScalarMLP
 from htspg.rollout import Batch
 
 Array = NDArray[np.float64]
@@ -62,25 +62,16 @@ def standardize(values: Array) -> Array:
     return (values - values.mean()) / std
 
 
-class ValueFunction:
+class ValueFunction(ScalarMLP):
     """V_w(s) = MLP(s) (tanh hidden layers), fitted by L-BFGS to regression targets."""
 
     def __init__(self, obs_dim: int, hidden: tuple[int, ...] = (64, 64)) -> None:
-        self.network = MLPLocation(obs_dim, 1, hidden)
-        self.num_params = self.network.num_params
-
-    def initial_params(self, rng: np.random.Generator) -> Array:
-        """Fan-in uniform weights, the output layer scaled by 0.01 (V ≈ 0 at the start)."""
-        return self.network.initial_params(rng)
-
-    def _forward(self, params: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        rows = np.zeros(len(obs), dtype=np.int64)
-        return self.network.torch_location(params[None], obs, rows)[:, 0]
+        super().__init__(obs_dim, hidden)
 
     def predict(self, params: Array, obs: Array) -> Array:
         """V_w(s) for each row of ``obs``."""
         with torch.no_grad():
-            return self._forward(torch.from_numpy(params), torch.from_numpy(obs)).numpy()
+            return self.output(torch.from_numpy(params), torch.from_numpy(obs)).numpy()
 
     def fit(
         self,
@@ -95,7 +86,7 @@ class ValueFunction:
 
         def loss_and_grad(w: Array) -> tuple[float, Array]:
             w_t = torch.from_numpy(w).requires_grad_(True)
-            loss = (self._forward(w_t, obs_t) - target_t).pow(2).mean() + l2 * w_t.pow(2).sum()
+            loss = (self.output(w_t, obs_t) - target_t).pow(2).mean() + l2 * w_t.pow(2).sum()
             (grad,) = torch.autograd.grad(loss, w_t)
             return float(loss.detach()), grad.numpy().astype(np.float64)
 

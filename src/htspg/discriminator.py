@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from htspg.policies import MLPLocation
+from htspg.policies import ScalarMLP
 
 Array = NDArray[np.float64]
 
@@ -47,31 +47,22 @@ def adam_step(
     return params - lr * m_hat / (np.sqrt(v_hat) + eps), AdamState(m, v, step)
 
 
-class Discriminator:
-    """D(x) = sigmoid(MLP(x)) over concatenated (observation, action) rows."""
+class Discriminator(ScalarMLP):
+    """D(x) = sigmoid(MLP(x)) over concatenated (observation, action) rows; the network's
+    output is D's logit (near 0 at the start, so D ≈ ½)."""
 
     def __init__(self, input_dim: int, hidden: tuple[int, ...] = (128, 128)) -> None:
-        self.network = MLPLocation(input_dim, 1, hidden)
-        self.input_dim = input_dim
-        self.num_params = self.network.num_params
-
-    def initial_params(self, rng: np.random.Generator) -> Array:
-        """Fan-in uniform weights, the output layer scaled by 0.01 (D ≈ ½ at the start)."""
-        return self.network.initial_params(rng)
-
-    def _logit(self, params: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        rows = np.zeros(len(x), dtype=np.int64)
-        return self.network.torch_location(params[None], x, rows)[:, 0]
+        super().__init__(input_dim, hidden)
 
     def probability(self, params: Array, x: Array) -> Array:
         """D(x) for each row."""
         with torch.no_grad():
-            return torch.sigmoid(self._logit(torch.from_numpy(params), torch.from_numpy(x))).numpy()
+            return torch.sigmoid(self.output(torch.from_numpy(params), torch.from_numpy(x))).numpy()
 
     def guidance_reward(self, params: Array, x: Array) -> Array:
         """``−log D(x)``: LOGO's reward for acting like the demonstrations."""
         with torch.no_grad():
-            logit = self._logit(torch.from_numpy(params), torch.from_numpy(x))
+            logit = self.output(torch.from_numpy(params), torch.from_numpy(x))
             return torch.nn.functional.softplus(-logit).numpy()
 
     def loss_and_grad(self, params: Array, policy_x: Array, demo_x: Array) -> tuple[float, Array]:
@@ -79,8 +70,8 @@ class Discriminator:
         gradient."""
         w = torch.from_numpy(params).requires_grad_(True)
         bce = torch.nn.functional.binary_cross_entropy_with_logits
-        policy_logit = self._logit(w, torch.from_numpy(policy_x))
-        demo_logit = self._logit(w, torch.from_numpy(demo_x))
+        policy_logit = self.output(w, torch.from_numpy(policy_x))
+        demo_logit = self.output(w, torch.from_numpy(demo_x))
         loss = bce(policy_logit, torch.ones_like(policy_logit)) + bce(
             demo_logit, torch.zeros_like(demo_logit)
         )

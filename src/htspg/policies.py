@@ -182,6 +182,27 @@ NORMALIZED_CLIP = 10.0
 NORMALIZED_EPS = 1e-8
 
 
+class ScalarMLP:
+    """One number per row, ``MLP(x)``: an :class:`MLPLocation` with one output whose weights
+    are one flat array (one row per seed in an algorithm's checkpointed state), shared by the
+    value network of :mod:`htspg.advantages` and LOGO's discriminator."""
+
+    def __init__(self, input_dim: int, hidden: tuple[int, ...]) -> None:
+        self.network = MLPLocation(input_dim, 1, hidden)
+        self.input_dim = input_dim
+        self.num_params = self.network.num_params
+
+    def initial_params(self, rng: np.random.Generator) -> Array:
+        """Fan-in uniform weights, the output layer scaled by 0.01 (an output near 0 at the
+        start)."""
+        return self.network.initial_params(rng)
+
+    def output(self, params: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """The network's output ``[N]`` for the rows ``x`` ``[N, input_dim]`` under ``params``."""
+        rows = np.zeros(len(x), dtype=np.int64)
+        return self.network.torch_location(params[None], x, rows)[:, 0]
+
+
 class NormalizedLocation(Location):
     """μ_θ(s) = inner(clip((s − m)/√(v + ε), ±10)): another location on observations
     standardized by running statistics (the ``obs_norm`` option, docs/design.md §2).
