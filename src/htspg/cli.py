@@ -10,12 +10,14 @@ import argparse
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
 from htspg.errors import HtspgError
+from htspg.flags import defaults_epilog
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -28,37 +30,6 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be an integer >= 1")
     return value
-
-
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-
-
-def _defaults_epilog() -> str:
-    from htspg.envs import TASKS
-
-    lines = ["defaults by task (a flag you set wins):"]
-    for name, task in TASKS.items():
-        values = ", ".join(f"{k}={v}" for k, v in task.defaults.items())
-        lines.append(f"  {name:<10} {values}")
-        for algo, extra in task.algorithm_defaults.items():
-            more = ", ".join(f"{k}={v}" for k, v in extra.items())
-            lines.append(f"  {name + ' ' + algo:<10} {more}")
-    figures = sorted({task.figure for task in TASKS.values() if task.figure})
-    for figure in figures:
-        names = ", ".join(n for n, t in TASKS.items() if t.figure == figure)
-        lines.append(
-            f"  then, for {names}: the {figure} figure's step budget (max_env_steps, "
-            f"eval_every_steps) and its tuned values for the (env, algo, policy), from "
-            f"src/htspg/data/tuned/{figure}.json; --iterations alone replaces the budget"
-        )
-    lines.append(
-        "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
-    )
-    return "\n".join(lines)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,53 +48,27 @@ def build_parser() -> argparse.ArgumentParser:
         description="Heavy-tailed policy gradients (HT-SPG) for sparse-reward continuous control.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (
-        _add_train,
-        _add_evaluate,
-        _add_plot,
-        _add_list,
-        _add_reproduce,
-        _add_tune,
-        _add_render,
-        _add_sweep,
-        _add_demonstrations,
-    ):
-        add(sub)
+    for command in COMMANDS.values():
+        options: dict[str, Any] = {"help": command.help, "description": command.description}
+        if command.epilog is not None:  # printed as written: one line a task
+            options.update(
+                epilog=command.epilog(), formatter_class=argparse.RawDescriptionHelpFormatter
+            )
+        command.arguments(sub.add_parser(command.name, **options))
+        for old in command.old_names:
+            # parsed the same, absent from the help (a parser given no help= is not listed)
+            command.arguments(sub.add_parser(old))
     # the help lists the commands without the old names, which still parse
     sub.metavar = "{" + ",".join(a.dest for a in sub._choices_actions) + "}"
     return parser
 
 
-def _train_params() -> tuple[list[Any], dict[str, list[Any]], dict[str, list[Any]]]:
-    """What ``htspg train`` has flags for: the run-level fields, every learner's
-    hyperparameters and every family's shape parameters (by learner and by family)."""
-    from htspg.distributions import family_names, family_params
-    from htspg.params import params_of
-    from htspg.runs.config import TrainConfig, run_fields
-    from htspg.runs.learners import learner_names, params_class
-
-    run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
-    algos = {a: params_of(params_class(a)) for a in learner_names()}
-    families = {f: family_params(f) for f in family_names()}
-    return run, algos, families
-
-
-def _add_train(sub: Any) -> None:
+def _train_arguments(t: argparse.ArgumentParser) -> None:
     from htspg.distributions import family_names
-    from htspg.flags import add_param_flags, grouped
+    from htspg.flags import add_param_flags, grouped, train_params
     from htspg.runs.learners import learner_names
 
-    t = sub.add_parser(
-        "train",
-        help="train one configuration on several seeds",
-        description="Train one (env, algo, policy) on several seeds stepped together. Writes "
-        "OUT/<env>/<algo>-<policy>/seed_<k>/ with config.json, progress.csv, summary.json and "
-        "checkpoint.npz; an interrupted run resumes from its checkpoint. Every flag but --out, "
-        "--restart and --json is a config field; unset, it takes the task's default.",
-        epilog=_defaults_epilog(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    run, algos, families = _train_params()
+    run, algos, families = train_params()
     for p in run:
         if p.name in ("env", "algo", "policy"):
             choices = {"algo": learner_names(), "policy": family_names()}.get(p.name)
@@ -141,8 +86,7 @@ def _add_train(sub: Any) -> None:
     t.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
 
-def _add_evaluate(sub: Any) -> None:
-    e = sub.add_parser("evaluate", help="evaluate trained policies on fresh episodes")
+def _evaluate_arguments(e: argparse.ArgumentParser) -> None:
     e.add_argument("run_dir", help="a seed folder, or a folder holding seed_* folders")
     e.add_argument(
         "--episodes", type=_positive_int, default=100, help="episodes per seed (default 100)"
@@ -156,33 +100,23 @@ def _add_evaluate(sub: Any) -> None:
     e.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _add_plot(sub: Any) -> None:
-    p = sub.add_parser("plot", help="plot every configuration found under a folder")
+def _plot_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dir", help="a folder of run folders (as written by train)")
     p.add_argument("--out", help="PNG path (default DIR/curves.png)")
     p.add_argument("--statistic", choices=["mean", "iqm"], default="mean")
 
 
-def _add_list(sub: Any) -> None:
-    sub.add_parser("list", help="list the figures, tasks, algorithms and policy families")
+def _no_arguments(parser: argparse.ArgumentParser) -> None:
+    """A command that takes no arguments (``list``)."""
 
 
-def _add_reproduce(sub: Any) -> None:
+def _reproduce_arguments(r: argparse.ArgumentParser) -> None:
     from htspg.figures.catalog import describe
 
-    r = sub.add_parser(
-        "reproduce",
-        help="reproduce a figure of the paper (see `htspg list`), or all of them",
-        description="Train every configuration of a figure on the reported seeds (tuned "
-        "hyperparameters from src/htspg/data/tuned/ applied, the same environment-step "
-        "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
-        "results.json. Finished runs are reused and interrupted ones resume.",
-    )
     r.add_argument("figure", help=describe.figure_choices())
     r.add_argument(
         "--seeds",
-        help="a number of seeds (0..N-1) or a list like 0-9 "
-        f"({describe.quick_seeds_help()})",
+        help=f"a number of seeds (0..N-1) or a list like 0-9 ({describe.quick_seeds_help()})",
     )
     r.add_argument("--quick", action="store_true", help=describe.quick_help())
     r.add_argument(
@@ -209,18 +143,9 @@ def _add_reproduce(sub: Any) -> None:
     _add_executor_arguments(r)
 
 
-def _add_tune(sub: Any) -> None:
+def _tune_arguments(tn: argparse.ArgumentParser) -> None:
     from htspg.figures.catalog import describe
 
-    tn = sub.add_parser(
-        "tune",
-        help="tune a figure's entries on tuning seeds (equal budget per algorithm)",
-        description="Run every entry's candidate settings on tuning seeds 100-104 (the same "
-        "number and budget for every tuned entry: six at a quarter of the figure's budget for "
-        "the 1-D figures; hopper: the scale, then the step size, then + constant guidance's "
-        "weight, 200 iterations each) and "
-        "store the winners in src/htspg/data/tuned/<figure>.json.",
-    )
     tn.add_argument("figure", help=describe.tune_choices())
     tn.add_argument("--out", default="runs/tune", help="output folder for the tuning runs")
     tn.add_argument(
@@ -241,14 +166,7 @@ def _add_tune(sub: Any) -> None:
     _add_executor_arguments(tn)
 
 
-def _add_render(sub: Any) -> None:
-    rd = sub.add_parser(
-        "render",
-        help="render a Sparse Hopper run's final policy to a GIF or MP4",
-        description="Play one evaluation episode of a Sparse Hopper run's final policy "
-        "(stochastic, or --deterministic) and write it as a video, rendered offscreen on the "
-        "CPU (MUJOCO_GL=osmesa; needs libosmesa6: make render-deps).",
-    )
+def _render_arguments(rd: argparse.ArgumentParser) -> None:
     rd.add_argument("run_dir", help="a seed folder, or a folder holding seed_* (the first)")
     rd.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
     rd.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
@@ -262,14 +180,7 @@ def _add_render(sub: Any) -> None:
     )
 
 
-def _add_sweep(sub: Any) -> None:
-    s = sub.add_parser(
-        "sweep",
-        help="run a grid of configurations described in a JSON file",
-        description="Expand GRID.json (envs × algos × policies × hyperparameters × seeds) into "
-        "jobs and run them; finished jobs are skipped and interrupted ones resume, so running "
-        "the same command again continues a sweep. See examples/grid_small.json.",
-    )
+def _sweep_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("grid", help="the grid's JSON file")
     s.add_argument("--out", help="output folder (default: the grid's 'out', else runs)")
     s.add_argument(
@@ -279,22 +190,7 @@ def _add_sweep(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="print one JSON object with the results")
 
 
-#: old command names kept as hidden aliases for a release: old name → the command's name
-RENAMED_COMMANDS = {"demos": "demonstrations"}
-
-
-def _add_demonstrations(sub: Any) -> None:
-    d = sub.add_parser(
-        "demonstrations",
-        help="make or show the Sparse Hopper demonstrations (docs/design.md §5)",
-    )
-    _add_demonstrations_commands(d)
-    # htspg 0.1's name: parsed the same, absent from the help (a parser given no help= is
-    # not listed)
-    _add_demonstrations_commands(sub.add_parser("demos"))
-
-
-def _add_demonstrations_commands(d: argparse.ArgumentParser) -> None:
+def _demonstrations_arguments(d: argparse.ArgumentParser) -> None:
     from htspg.demos import DEFAULT_PATH
 
     ds = d.add_subparsers(dest="demonstrations_command", required=True)
@@ -361,22 +257,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         args.command = new
-    command = {
-        "train": _train,
-        "evaluate": _evaluate,
-        "plot": _plot,
-        "list": _list,
-        "reproduce": _reproduce,
-        "render": _render,
-        "tune": _tune,
-        "demonstrations": _demonstrations,
-        "sweep": _sweep,
-    }[args.command]
-    # the commands that train stop cleanly at a checkpoint; the others stop at once
-    trains = args.command in ("train", "reproduce", "tune", "sweep")
+    command = COMMANDS[args.command]
     try:
-        with handle_signals() if trains else nullcontext():
-            return command(args)
+        with handle_signals() if command.trains else nullcontext():
+            return command.run(args)
     except HtspgError as exc:
         print(f"htspg: error: {exc}", file=sys.stderr)
         return 2
@@ -393,11 +277,11 @@ def _emit(obj: Any) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from htspg.flags import given
+    from htspg.flags import given, train_params
     from htspg.runs.config import make_config, parse_seeds
     from htspg.runs.train import train
 
-    run, algos, families = _train_params()
+    run, algos, families = train_params()
     params = [*run, *(p for ps in (*algos.values(), *families.values()) for p in ps)]
     fixed = ("env", "algo", "policy", "seeds")
     values = given(args, {p.name for p in params if p.name not in fixed})
@@ -515,8 +399,6 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    import os
-
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     from htspg.figures.render import play, renderable_run, write_video
 
@@ -593,6 +475,104 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.json:
         _emit(report.to_json())
     return 0 if report.ok else 1
+
+
+@dataclass(frozen=True)
+class _Command:
+    """A subcommand: its name and texts, what adds its arguments and what runs it."""
+
+    name: str
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    description: str | None = None
+    #: the text after the options, printed as written (made when the parser is: it reads the
+    #: task registry)
+    epilog: Callable[[], str] | None = None
+    #: it trains, so a signal stops it cleanly at a checkpoint (the others stop at once)
+    trains: bool = False
+    #: earlier names, parsed the same and left out of the help, kept for a release
+    old_names: tuple[str, ...] = ()
+
+
+#: every subcommand, in the order of the help
+COMMANDS = {
+    command.name: command
+    for command in (
+        _Command(
+            "train",
+            "train one configuration on several seeds",
+            _train_arguments,
+            _train,
+            "Train one (env, algo, policy) on several seeds stepped together. Writes "
+            "OUT/<env>/<algo>-<policy>/seed_<k>/ with config.json, progress.csv, summary.json "
+            "and checkpoint.npz; an interrupted run resumes from its checkpoint. Every flag but "
+            "--out, --restart and --json is a config field; unset, it takes the task's default.",
+            epilog=defaults_epilog,
+            trains=True,
+        ),
+        _Command(
+            "evaluate",
+            "evaluate trained policies on fresh episodes",
+            _evaluate_arguments,
+            _evaluate,
+        ),
+        _Command("plot", "plot every configuration found under a folder", _plot_arguments, _plot),
+        _Command(
+            "list", "list the figures, tasks, algorithms and policy families", _no_arguments, _list
+        ),
+        _Command(
+            "reproduce",
+            "reproduce a figure of the paper (see `htspg list`), or all of them",
+            _reproduce_arguments,
+            _reproduce,
+            "Train every configuration of a figure on the reported seeds (tuned "
+            "hyperparameters from src/htspg/data/tuned/ applied, the same environment-step "
+            "budget for every curve of a panel), then write OUT/<figure>/<figure>.png, .md and "
+            "results.json. Finished runs are reused and interrupted ones resume.",
+            trains=True,
+        ),
+        _Command(
+            "tune",
+            "tune a figure's entries on tuning seeds (equal budget per algorithm)",
+            _tune_arguments,
+            _tune,
+            "Run every entry's candidate settings on tuning seeds 100-104 (the same number and "
+            "budget for every tuned entry: six at a quarter of the figure's budget for the 1-D "
+            "figures; hopper: the scale, then the step size, then + constant guidance's weight, "
+            "200 iterations each) and store the winners in src/htspg/data/tuned/<figure>.json.",
+            trains=True,
+        ),
+        _Command(
+            "render",
+            "render a Sparse Hopper run's final policy to a GIF or MP4",
+            _render_arguments,
+            _render,
+            "Play one evaluation episode of a Sparse Hopper run's final policy (stochastic, or "
+            "--deterministic) and write it as a video, rendered offscreen on the CPU "
+            "(MUJOCO_GL=osmesa; needs libosmesa6: make render-deps).",
+        ),
+        _Command(
+            "sweep",
+            "run a grid of configurations described in a JSON file",
+            _sweep_arguments,
+            _sweep,
+            "Expand GRID.json (envs × algos × policies × hyperparameters × seeds) into jobs and "
+            "run them; finished jobs are skipped and interrupted ones resume, so running the "
+            "same command again continues a sweep. See examples/grid_small.json.",
+            trains=True,
+        ),
+        _Command(
+            "demonstrations",
+            "make or show the Sparse Hopper demonstrations (docs/design.md §5)",
+            _demonstrations_arguments,
+            _demonstrations,
+            old_names=("demos",),  # htspg 0.1's name
+        ),
+    )
+}
+#: old command names kept as hidden aliases for a release: old name → the command's name
+RENAMED_COMMANDS = {old: c.name for c in COMMANDS.values() for old in c.old_names}
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """``htspg train``'s flags, generated from the parameters' own definitions.
 
-Three sources, each written once: the run-level fields of
+Three sources (:func:`train_params`), each written once: the run-level fields of
 :class:`~htspg.runs.config.TrainConfig`, every registered learner's hyperparameter
 fields, and every policy family's shape parameters. A field becomes ``--its-name``, typed by
 its annotation, with its docstring as the help; a flag shared by several algorithms (``--lr``)
@@ -90,4 +90,43 @@ def given(args: argparse.Namespace, names: Iterable[str]) -> dict[str, Any]:
     return {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
 
 
-__all__ = ["add_param_flags", "given", "grouped"]
+def train_params() -> tuple[list[Param], dict[str, list[Param]], dict[str, list[Param]]]:
+    """What ``htspg train`` has flags for: the run-level fields, every learner's
+    hyperparameters and every family's shape parameters (by learner and by family)."""
+    from htspg.distributions import family_names, family_params
+    from htspg.params import params_of
+    from htspg.runs.config import TrainConfig, run_fields
+    from htspg.runs.learners import learner_names, params_class
+
+    run = [p for p in params_of(TrainConfig) if p.name in run_fields()]
+    algos = {a: params_of(params_class(a)) for a in learner_names()}
+    families = {f: family_params(f) for f in family_names()}
+    return run, algos, families
+
+
+def defaults_epilog() -> str:
+    """The end of ``htspg train --help``: the values a flag left unset takes, task by task."""
+    from htspg.envs import TASKS
+
+    lines = ["defaults by task (a flag you set wins):"]
+    for name, task in TASKS.items():
+        values = ", ".join(f"{k}={v}" for k, v in task.defaults.items())
+        lines.append(f"  {name:<10} {values}")
+        for algo, extra in task.algorithm_defaults.items():
+            more = ", ".join(f"{k}={v}" for k, v in extra.items())
+            lines.append(f"  {name + ' ' + algo:<10} {more}")
+    figures = sorted({task.figure for task in TASKS.values() if task.figure})
+    for figure in figures:
+        names = ", ".join(n for n, t in TASKS.items() if t.figure == figure)
+        lines.append(
+            f"  then, for {names}: the {figure} figure's step budget (max_env_steps, "
+            f"eval_every_steps) and its tuned values for the (env, algo, policy), from "
+            f"src/htspg/data/tuned/{figure}.json; --iterations alone replaces the budget"
+        )
+    lines.append(
+        "\nexample: htspg train --env mario --algo htspg --policy cauchy --seeds 0-9 --json"
+    )
+    return "\n".join(lines)
+
+
+__all__ = ["add_param_flags", "defaults_epilog", "given", "grouped", "train_params"]
