@@ -30,9 +30,10 @@ reproduce-env: $(BIN)/python pyproject.toml constraints.txt constraints-reproduc
 demo: $(STAMP)
 	$(BIN)/htspg reproduce all --quick --executor process --workers 2 --out runs/demo
 
+# the suite on every core, one test file a worker (a file's tests share their fixtures)
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow

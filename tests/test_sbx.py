@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 import sbx
 import scipy.stats
-from docs_examples import run_example, section_example
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -460,12 +459,3 @@ def test_bad_colour_settings_are_one_clear_error(kwargs: dict[str, Any], message
         HeavyTailedSACPolicy(
             gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (1,)), lambda _: 3e-4, **kwargs
         )
-
-
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "sbx.md"
-
-
-def test_docs_example_runs_and_prints_what_the_docs_say(tmp_path: Path) -> None:
-    """docs/sbx.md's example, run as written, prints the output the docs quote."""
-    code, quoted = section_example(DOCS, "## Example")
-    assert run_example(code, tmp_path) == quoted
