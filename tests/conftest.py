@@ -8,10 +8,35 @@ from collections.abc import Iterator
 import pytest
 import torch
 
+from htspg.threads import ONE_XLA_THREAD
+
 # One XLA thread for the SBX tests, as torch gets one (read when JAX first computes).
-os.environ.setdefault(
-    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+os.environ.setdefault("XLA_FLAGS", ONE_XLA_THREAD)
+
+#: the test files that take longest (pytest --durations, 2026-12-22: 1-4 minutes each), collected
+#: first: `make test` runs one file a worker, and a long file handed out last would run alone
+#: at the end while the other cores idle
+SLOWEST_FILES = (
+    "tests/test_sbx.py",
+    "tests/runs/test_peer_resume.py",
+    "tests/engine/test_executors.py",
+    "tests/runs/test_stopping.py",
+    "tests/test_sb3.py",
+    "tests/test_sbx_docs.py",
+    "tests/test_readme.py",
+    "tests/figures/test_hopper_figures.py",
+    "tests/figures/test_exploration_map.py",
+    "tests/runs/test_resume_kill.py",
+    "tests/envs/test_ball_in_cup.py",
+    "tests/test_sb3_colored.py",
 )
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files of :data:`SLOWEST_FILES` first, in that order; the others after, as
+    collected (a stable sort: each file's tests keep their order)."""
+    rank = {name: i for i, name in enumerate(SLOWEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))
 
 
 @pytest.fixture(autouse=True)
