@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import torch
@@ -12,6 +14,15 @@ from htspg.threads import ONE_XLA_THREAD
 
 # One XLA thread for the SBX tests, as torch gets one (read when JAX first computes).
 os.environ.setdefault("XLA_FLAGS", ONE_XLA_THREAD)
+# JAX's persistent compilation cache, shared by the test workers and the runs and examples they
+# start in subprocesses: SBX's update is compiled once, not once a process (about a minute of
+# the suite); the compiled code is the same, so are the numbers
+for name, value in {
+    "JAX_COMPILATION_CACHE_DIR": str(Path(tempfile.gettempdir()) / "htspg-tests-jax-cache"),
+    "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+    "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
+}.items():
+    os.environ.setdefault(name, value)
 
 #: the test files that take longest (pytest --durations, 2026-12-22: 1-4 minutes each), collected
 #: first: `make test` runs one file a worker, and a long file handed out last would run alone
