@@ -1,7 +1,9 @@
-"""Stable-Baselines3 peers: PPO and SAC trained into htspg's run folders.
+"""The peers — Stable-Baselines3's PPO and SAC, SBX's SAC — trained into htspg's run folders.
 
-The trainer of the Stable-Baselines3 peers (:data:`htspg.runs.learners.PEERS`; their
-default hyperparameters, CPU, one torch thread). ``htspg reproduce sparse-1d --with-peers``
+The trainer of the peers (:data:`htspg.runs.learners.PEERS`; their libraries' default
+hyperparameters, CPU, one torch thread, one XLA thread). ``sbx-sac`` is trained exactly as
+``sb3-sac`` below (SBX keeps SB3's API: ``learn``, callbacks, ``save``/``load``, replay
+buffer), with SBX's ``MlpPolicy`` or :class:`htspg.sbx.HeavyTailedSACPolicy`. ``htspg reproduce sparse-1d --with-peers``
 adds SB3 PPO and SAC to the panels of the sparse 1-D tasks, so a reader sees HT-SPG next to
 what they would otherwise pick, and ``htspg reproduce peers-heavy-tailed`` gives PPO
 heavy-tailed policies. A peer is an ordinary
