@@ -3,10 +3,10 @@
 The trainer of the peers (:data:`htspg.runs.learners.PEERS`; their libraries' default
 hyperparameters, CPU, one torch thread, one XLA thread). ``sbx-sac`` is trained exactly as
 ``sb3-sac`` below (SBX keeps SB3's API: ``learn``, callbacks, ``save``/``load``, replay
-buffer), with SBX's ``MlpPolicy`` or :class:`htspg.sbx.HeavyTailedSACPolicy`. ``htspg reproduce sparse-1d --with-peers``
-adds SB3 PPO and SAC to the panels of the sparse 1-D tasks, so a reader sees HT-SPG next to
-what they would otherwise pick, and ``htspg reproduce peers-heavy-tailed`` gives PPO
-heavy-tailed policies. A peer is an ordinary
+buffer), with SBX's ``MlpPolicy`` or :class:`htspg.sbx.HeavyTailedSACPolicy`.
+``htspg reproduce sparse-1d --with-peers`` adds SB3 PPO and SAC to the panels of the sparse
+1-D tasks, so a reader sees HT-SPG next to what they would otherwise pick, and
+``htspg reproduce peers-heavy-tailed`` gives PPO heavy-tailed policies. A peer is an ordinary
 :class:`~htspg.runs.config.TrainConfig` with ``algo`` ``sb3-ppo`` or ``sb3-sac``:
 ``sb3-ppo`` with policy ``gaussian`` is SB3's own ``MlpPolicy`` (diagonal Gaussian), with any
 other family :class:`htspg.sb3.HeavyTailedPolicy` (same networks, same initial scale
