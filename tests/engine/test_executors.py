@@ -483,3 +483,26 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_the_same_command_resumes(
     assert main(command) == 0
     assert "[1/4] 1 job(s) already finished, skipped" in capsys.readouterr().err
     assert all(job.finished() for job in jobs)
+
+
+def _pid_and_cores(_: int) -> tuple[int, frozenset[int]]:
+    time.sleep(0.2)  # long enough that both workers take some of the calls
+    return os.getpid(), frozenset(os.sched_getaffinity(0))
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one core: nothing to pin")
+def test_pool_workers_each_get_a_core_of_their_own() -> None:
+    """The process pool's two workers are held to two different cores of those allowed."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from htspg.engine.executors import init_pool_worker
+
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(
+        2, mp_context=context, initializer=init_pool_worker, initargs=(context.Value("i", 0),)
+    ) as pool:
+        cores = dict(pool.map(_pid_and_cores, range(8)))
+    assert len(cores) == 2 and all(len(c) == 1 for c in cores.values())
+    assert len(set(cores.values())) == 2
+    assert set().union(*cores.values()) <= os.sched_getaffinity(0)

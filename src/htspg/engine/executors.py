@@ -52,12 +52,36 @@ def init_worker() -> None:
     install_in_worker()
 
 
-def init_pool_worker() -> None:
-    """:func:`init_worker`, and exit when the process that started this worker is gone.
+def pin_to_core(counter: Any) -> None:
+    """Hold this process, every thread it has or starts included, to one of the cores it may
+    use: the ``counter``-th in turn (a shared ``multiprocessing.Value``), so that the workers
+    of a pool of N on N cores get one core each.
+
+    XLA keeps a thread pool whatever ``XLA_FLAGS`` say and sizes it from the CPU affinity, so
+    without this an SBX worker takes about 1.4 cores. A process may use one core (or the
+    platform has no affinity): nothing to do. Only where the threads run changes, not what
+    they compute.
+    """
+    if not hasattr(os, "sched_setaffinity"):
+        return
+    allowed = sorted(os.sched_getaffinity(0))
+    if len(allowed) < 2:
+        return
+    with counter.get_lock():
+        index = counter.value
+        counter.value += 1
+    os.sched_setaffinity(0, {allowed[index % len(allowed)]})
+
+
+def init_pool_worker(counter: Any = None) -> None:
+    """:func:`init_worker` (on a core of its own with a ``counter``: :func:`pin_to_core`),
+    and exit when the process that started this worker is gone.
 
     A pool worker blocks on its job queue forever if its parent is SIGKILLed; this watchdog
     ends it instead, so a killed sweep leaves no orphans (its jobs resume on the next run).
     """
+    if counter is not None:
+        pin_to_core(counter)
     init_worker()
     parent = os.getppid()
 
@@ -292,7 +316,8 @@ class ProcessExecutor(Executor):
     """A pool of ``workers`` fresh processes on this machine, one job per worker at a time.
 
     Workers are started with ``spawn`` (no state inherited from the caller), run
-    single-threaded and exit if the caller is killed. When a worker dies the pool is rebuilt
+    single-threaded, each on a core of its own (:func:`pin_to_core`), and exit if the caller
+    is killed. When a worker dies the pool is rebuilt
     and the unfinished jobs resume from their checkpoints, up to ``max_retries`` times.
     """
 
@@ -314,6 +339,7 @@ class ProcessExecutor(Executor):
                     max_workers=min(self.workers, len(pending)),
                     mp_context=context,
                     initializer=init_pool_worker,
+                    initargs=(context.Value("i", 0),),
                 ) as pool:
                     futures = {pool.submit(run_job, job): i for i, job in pending.items()}
                     try:
