@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-ONE_XLA_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+from htspg.threads import ONE_XLA_THREAD  # imports nothing of JAX's: set before JAX starts
 
 
 def _parse() -> argparse.Namespace:

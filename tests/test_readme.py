@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from docs_examples import run_fresh
 
 pytest.importorskip("stable_baselines3")
 
@@ -32,15 +30,7 @@ def _sb3_example() -> tuple[str, list[str]]:
 def test_readme_sb3_example_runs_and_prints_what_the_readme_quotes(tmp_path: Path) -> None:
     code, quoted = _sb3_example()
     assert len(quoted) == 3, quoted
-    result = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=tmp_path,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert result.returncode == 0, result.stderr
+    result = run_fresh(["-c", code], tmp_path, timeout=600)
     lines = [" ".join(line.split()) for line in result.stdout.splitlines()]
     assert lines == [" ".join(q.split()) for q in quoted]
     assert (tmp_path / "ppo_cauchy_mario.zip").exists()

@@ -103,10 +103,16 @@ def _key_owners(model: Any) -> dict[str, Any]:
     return {"model": model, "policy": model.policy}
 
 
+def uses_jax(model: Any) -> bool:
+    """Whether the model is SBX's (a JAX policy, acting from its own keys: SBX's policies have
+    a ``noise_key``, SB3's none)."""
+    return hasattr(model.policy, "noise_key")
+
+
 def _jax_keys(model: Any) -> dict[str, np.ndarray] | None:
     """SBX's keys (:data:`JAX_KEYS`) as arrays, None for a torch model. ``load`` reseeds the
     algorithm's key from its seed, so a resumed run needs them back."""
-    if not hasattr(model.policy, "noise_key"):  # SBX's policies have one, SB3's none
+    if not uses_jax(model):
         return None
     owners = _key_owners(model)
     return {f"{o}.{k}": np.asarray(getattr(owners[o], k)) for o, k in JAX_KEYS}
@@ -325,4 +331,5 @@ __all__ = [
     "restore_random_state",
     "rollout_callback",
     "save_peer_checkpoint",
+    "uses_jax",
 ]

@@ -16,7 +16,7 @@ import torch
 from htspg.envs.base import BatchedTask
 from htspg.runs.evaluation import Evaluation
 from htspg.runs.folder import MODE_STREAMS
-from htspg.runs.peer_checkpoint import jax_keys_seeded
+from htspg.runs.peer_checkpoint import jax_keys_seeded, uses_jax
 
 
 def evaluate_model(
@@ -109,11 +109,6 @@ def _act(
     padded = np.zeros((episodes, *obs.shape[1:]), np.float32)
     padded[active] = obs
     return model.predict(padded, deterministic=deterministic)[0][active]
-
-
-def uses_jax(model: Any) -> bool:
-    """Whether the model is SBX's (a JAX policy, acting from its own keys)."""
-    return hasattr(model.policy, "noise_key")
 
 
 def colour_of(model: Any) -> Any:
